@@ -1,0 +1,78 @@
+//! Infinite plane colliders.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::Material;
+use crate::validate::Validator;
+
+/// The plane `n . x = offset`; the outside (where particles belong) is `n . x > offset`.
+/// The default is the ground `y = 0`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneSettings {
+    /// Outward normal (normalised on use). Default +y.
+    #[serde(default = "up")]
+    pub normal: Vec3,
+    /// Signed distance of the plane from the origin along the normal (m). Default 0.
+    #[serde(default)]
+    pub offset: f32,
+    /// Surface material. Default restitution 0.5, no friction.
+    #[serde(default)]
+    pub material: Material,
+}
+
+fn up() -> Vec3 {
+    Vec3::Y
+}
+
+impl Default for PlaneSettings {
+    fn default() -> Self {
+        Self {
+            normal: Vec3::Y,
+            offset: 0.0,
+            material: Material::default(),
+        }
+    }
+}
+
+impl PlaneSettings {
+    /// Checks the normal, offset and material.
+    pub fn validate(&self, v: &mut Validator) {
+        v.direction("normal", self.normal);
+        v.finite("offset", self.offset.into());
+        v.field("material", |v| self.material.validate(v));
+    }
+}
+
+/// A plane with a unit normal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// Outward unit normal.
+    pub normal: Vec3,
+    /// `n . x` on the plane (m).
+    pub offset: f32,
+    /// Material.
+    pub material: Material,
+}
+
+impl Plane {
+    /// From settings, normalising the normal (and scaling the offset with it, so the plane is
+    /// the same set of points).
+    #[must_use]
+    pub fn new(s: &PlaneSettings) -> Self {
+        let len = s.normal.length();
+        Self {
+            normal: s.normal / len,
+            offset: s.offset / len,
+            material: s.material,
+        }
+    }
+
+    /// Signed distance `phi(x) = n . x - offset` (m), positive outside.
+    #[must_use]
+    #[inline]
+    pub fn signed_distance(&self, x: Vec3) -> f32 {
+        self.normal.dot(x) - self.offset
+    }
+}

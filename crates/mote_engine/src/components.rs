@@ -1,0 +1,133 @@
+//! Particle components. Every particle is an entity carrying the components below.
+//!
+//! Units are SI throughout: metres, seconds, kilograms, newtons. The hot per-particle state is
+//! kept to plain `Vec3`/`f32` values so each component's column is small and contiguous.
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Position of a particle in world space, in metres (m).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Position(pub Vec3);
+
+/// Position at the start of the current step, in metres (m).
+///
+/// Written by the integrate stage before it moves the particle. The collide stage uses it as
+/// `x(t)` of the notes' numerical implementation 1 (the step's average velocity is
+/// `(x(t + dt) - x(t)) / dt`), and a renderer interpolates `lerp(previous, position, alpha)`
+/// with the factor that [`Simulation::advance`](crate::Simulation::advance) returns.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PreviousPosition(pub Vec3);
+
+/// Velocity of a particle, in metres per second (m/s).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Velocity(pub Vec3);
+
+/// Mass of a particle, in kilograms (kg). Always finite and strictly positive; a particle whose
+/// mass stops being so is removed (and counted) by the lifecycle stage.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mass(pub f32);
+
+impl Default for Mass {
+    fn default() -> Self {
+        Self(1.0)
+    }
+}
+
+/// Force accumulator, in newtons (N).
+///
+/// Zeroed by [`MoteSystems::ClearForces`](crate::MoteSystems::ClearForces), summed by
+/// [`MoteSystems::AccumulateForces`](crate::MoteSystems::AccumulateForces) and
+/// [`MoteSystems::Advect`](crate::MoteSystems::Advect) (fields acting as wind), read by
+/// [`MoteSystems::Integrate`](crate::MoteSystems::Integrate) as `a = F / m`.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Force(pub Vec3);
+
+/// Time since the particle was emitted, in seconds (s). Advanced by the lifecycle stage.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Age(pub f32);
+
+/// Lifetime in seconds (s): the lifecycle stage despawns the particle on the step at which
+/// `age >= lifetime`.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Lifetime(pub f32);
+
+impl Default for Lifetime {
+    fn default() -> Self {
+        Self(f32::INFINITY)
+    }
+}
+
+/// Stable particle id, assigned at spawn in emission order (a world-wide counter).
+///
+/// Query iteration order is not a guarantee of bevy_ecs; dumps, state hashes and determinism
+/// checks order particles by this id.
+#[derive(
+    Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
+pub struct ParticleId(pub u64);
+
+/// Ties an entity (a particle or an emitter) to the effect whose settings act on it: its
+/// forces, fields, colliders, integrator and capacity. See [`Effect`](crate::Effect).
+#[derive(
+    Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
+pub struct EffectId(pub u32);
+
+impl EffectId {
+    /// The id as an index into dense per-effect tables.
+    #[must_use]
+    #[inline]
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// Everything a particle is spawned with.
+#[derive(Bundle, Clone, Debug)]
+pub struct ParticleBundle {
+    /// Stable id in emission order.
+    pub id: ParticleId,
+    /// Owning effect.
+    pub effect: EffectId,
+    /// Position (m).
+    pub position: Position,
+    /// Position at the start of the step (m).
+    pub previous: PreviousPosition,
+    /// Velocity (m/s).
+    pub velocity: Velocity,
+    /// Mass (kg).
+    pub mass: Mass,
+    /// Force accumulator (N).
+    pub force: Force,
+    /// Age (s).
+    pub age: Age,
+    /// Lifetime (s).
+    pub lifetime: Lifetime,
+}
+
+impl ParticleBundle {
+    /// A particle at rest-age 0 with the given state. `previous` starts equal to `position`.
+    #[must_use]
+    pub fn new(
+        id: ParticleId,
+        effect: EffectId,
+        position: Vec3,
+        velocity: Vec3,
+        mass: f32,
+        lifetime: f32,
+    ) -> Self {
+        Self {
+            id,
+            effect,
+            position: Position(position),
+            previous: PreviousPosition(position),
+            velocity: Velocity(velocity),
+            mass: Mass(mass),
+            force: Force::default(),
+            age: Age(0.0),
+            lifetime: Lifetime(lifetime),
+        }
+    }
+}

@@ -1,0 +1,345 @@
+//! Emit stage: emitter entities spawn particles.
+//!
+//! - **Rate** `r` (particles/s) with fractional accumulation: each step adds `r dt` to an
+//!   accumulator and spawns its whole part, so after `T` seconds exactly `floor(r T)`
+//!   particles have been emitted (a relative slack of 1e-9 absorbs the round-off of summing
+//!   `dt`).
+//! - **Bursts** of `count` particles at emitter time `time` (s): a burst fires in the step
+//!   whose interval `[t, t + dt)` contains its time.
+//! - **Shapes** ([`Shape`]): point, sphere, box, cone; speed, mass and lifetime drawn
+//!   uniformly from their ranges.
+//! - A seeded, deterministic random generator per emitter (PCG-32 seeded from the effect seed
+//!   and the emitter's index), drawn in a fixed order per particle, so the same preset and seed
+//!   give the same particles.
+//!
+//! Emitters run in (effect id, emitter index) order and particle ids are handed out in that
+//! order, so ids, and so dumps and hashes, do not depend on query iteration order.
+
+mod shape;
+
+pub use shape::{Shape, cone_direction, unit_sphere};
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg32;
+use serde::{Deserialize, Serialize};
+
+use crate::components::{EffectId, ParticleBundle, ParticleId};
+use crate::effect::{Effect, EffectTable};
+use crate::simulation::SimClock;
+use crate::validate::Validator;
+
+/// A closed range `(min, max)` sampled uniformly. In RON: `(1.0, 2.0)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Span(pub f32, pub f32);
+
+impl Span {
+    /// A range holding one value.
+    #[must_use]
+    pub const fn constant(value: f32) -> Self {
+        Self(value, value)
+    }
+
+    /// The lower end.
+    #[must_use]
+    pub fn min(self) -> f32 {
+        self.0
+    }
+
+    /// The upper end.
+    #[must_use]
+    pub fn max(self) -> f32 {
+        self.1
+    }
+
+    /// Draws uniformly from `[min, max]`.
+    pub fn sample(self, rng: &mut impl rand::Rng) -> f32 {
+        if self.0 == self.1 {
+            self.0
+        } else {
+            self.0 + (self.1 - self.0) * rng.random::<f32>()
+        }
+    }
+
+    /// Both ends finite and `min <= max`; `lower` then checks the minimum (the maximum is at
+    /// least as large).
+    fn validate(self, v: &mut Validator, field: &str, lower: impl FnOnce(&mut Validator, f64)) {
+        if v.finite(field, self.0.into()) && v.finite(field, self.1.into()) {
+            if self.0 > self.1 {
+                v.fail(
+                    field,
+                    format!("{field} must have min <= max (got ({}, {}))", self.0, self.1),
+                );
+            } else {
+                lower(v, self.0.into());
+            }
+        }
+    }
+}
+
+/// `count` particles emitted at once when the emitter's clock reaches `time`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Burst {
+    /// Emitter time of the burst (s), >= 0.
+    pub time: f64,
+    /// Number of particles.
+    pub count: u32,
+}
+
+/// What one emitter spawns, and how often.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmitterSettings {
+    /// Emitter position in world space (m). Default: the origin. Move it at run time through
+    /// [`Emitter::settings`].
+    #[serde(default)]
+    pub position: Vec3,
+    /// Continuous rate (particles/s), >= 0. Default 0.
+    #[serde(default)]
+    pub rate: f64,
+    /// Bursts at given emitter times. Default none.
+    #[serde(default)]
+    pub bursts: Vec<Burst>,
+    /// Spawn volume. Default [`Shape::Point`].
+    #[serde(default)]
+    pub shape: Shape,
+    /// Main direction of travel (normalised on use; the cone's axis). Default +y.
+    #[serde(default = "default_direction")]
+    pub direction: Vec3,
+    /// Half-angle (rad) of the cone of directions around `direction`, in [0, pi]. Default 0.
+    /// Ignored by [`Shape::Cone`], whose opening sets the directions.
+    #[serde(default)]
+    pub spread: f32,
+    /// Initial speed range (m/s), >= 0.
+    pub speed: Span,
+    /// Mass range (kg), > 0.
+    pub mass: Span,
+    /// Lifetime range (s), > 0.
+    pub lifetime: Span,
+}
+
+fn default_direction() -> Vec3 {
+    Vec3::Y
+}
+
+impl Default for EmitterSettings {
+    fn default() -> Self {
+        Self {
+            position: Vec3::ZERO,
+            rate: 0.0,
+            bursts: Vec::new(),
+            shape: Shape::Point,
+            direction: Vec3::Y,
+            spread: 0.0,
+            speed: Span::constant(1.0),
+            mass: Span::constant(1.0),
+            lifetime: Span::constant(1.0),
+        }
+    }
+}
+
+impl EmitterSettings {
+    /// Checks every field; paths are relative to the emitter.
+    pub fn validate(&self, v: &mut Validator) {
+        v.finite_vec3("position", self.position);
+        v.non_negative("rate", self.rate);
+        v.each("bursts", &self.bursts, |v, b| v.non_negative("time", b.time));
+        v.field("shape", |v| self.shape.validate(v));
+        v.direction("direction", self.direction);
+        v.in_range("spread", self.spread.into(), 0.0, std::f64::consts::PI);
+        self.speed
+            .validate(v, "speed", |v, lo| v.non_negative("speed", lo));
+        self.mass.validate(v, "mass", |v, lo| v.positive("mass", lo));
+        self.lifetime
+            .validate(v, "lifetime", |v, lo| v.positive("lifetime", lo));
+    }
+
+    /// Samples one particle's position, velocity, mass and lifetime, in that fixed order of
+    /// random draws.
+    pub fn sample_particle(&self, rng: &mut Pcg32) -> (Vec3, Vec3, f32, f32) {
+        let axis = self.direction.normalize_or(Vec3::Y);
+        let (offset, shape_dir) = self.shape.sample(axis, rng);
+        let dir = match shape_dir {
+            Some(d) => d,
+            None => cone_direction(axis, self.spread, rng),
+        };
+        let speed = self.speed.sample(rng);
+        let mass = self.mass.sample(rng);
+        let lifetime = self.lifetime.sample(rng);
+        (self.position + offset, speed * dir, mass, lifetime)
+    }
+}
+
+/// An emitter: spawns particles into its effect. Spawned and kept in step with the effect's
+/// [`EffectSettings::emitters`](crate::EffectSettings::emitters) by the emit stage.
+#[derive(Component, Clone, Debug)]
+pub struct Emitter {
+    /// Effect the particles belong to.
+    pub effect: EffectId,
+    /// Index in the effect's emitter list (sets the random stream and the emission order).
+    pub index: u32,
+    /// What and how to emit; the position may be moved by game code every frame.
+    pub settings: EmitterSettings,
+}
+
+/// Run-time state of an emitter: kept across hot reloads of its effect.
+#[derive(Component, Clone, Debug)]
+pub struct EmitterState {
+    /// Emitter clock (s): time since the emitter started.
+    pub elapsed: f64,
+    /// Fractional particles carried to the next step, in [0, 1).
+    pub accumulator: f64,
+    /// Particles this emitter has emitted.
+    pub emitted: u64,
+    /// Particles this emitter could not emit because its effect was at capacity.
+    pub refused: u64,
+    rng: Pcg32,
+}
+
+impl EmitterState {
+    /// A fresh state whose random stream is derived from the effect seed and emitter index.
+    #[must_use]
+    pub fn new(effect_seed: u64, index: u32) -> Self {
+        Self {
+            elapsed: 0.0,
+            accumulator: 0.0,
+            emitted: 0,
+            refused: 0,
+            rng: Pcg32::seed_from_u64(stream_seed(effect_seed, index)),
+        }
+    }
+}
+
+/// SplitMix64-style mix of an effect seed and an emitter index into one stream seed, so
+/// neighbouring indices get unrelated streams.
+#[must_use]
+fn stream_seed(seed: u64, index: u32) -> u64 {
+    let mut z = seed ^ (u64::from(index) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// World-wide counter of particle ids, in emission order.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct ParticleIdAllocator {
+    next: u64,
+}
+
+impl ParticleIdAllocator {
+    /// The id the next spawned particle will get.
+    #[must_use]
+    pub fn peek(&self) -> u64 {
+        self.next
+    }
+
+    /// Takes the next id.
+    pub fn allocate(&mut self) -> ParticleId {
+        let id = ParticleId(self.next);
+        self.next += 1;
+        id
+    }
+}
+
+/// Keeps emitter entities in step with their effect's settings: on a change (spawn or hot
+/// reload) existing emitters take the new settings by index, keeping their state; new ones are
+/// spawned and surplus ones despawned. Emitters of a despawned effect are despawned.
+pub fn sync_emitters(
+    mut commands: Commands,
+    effects: Query<(&EffectId, Ref<Effect>)>,
+    mut emitters: Query<(Entity, &mut Emitter)>,
+    table: Res<EffectTable>,
+) {
+    for (entity, emitter) in &emitters {
+        if !table.is_live(emitter.effect) {
+            commands.entity(entity).despawn();
+        }
+    }
+    for (&id, effect) in &effects {
+        if !effect.is_changed() {
+            continue;
+        }
+        let wanted = &effect.settings().emitters;
+        let mut present = vec![false; wanted.len()];
+        for (entity, mut emitter) in &mut emitters {
+            if emitter.effect != id {
+                continue;
+            }
+            match wanted.get(emitter.index as usize) {
+                Some(settings) => {
+                    present[emitter.index as usize] = true;
+                    if emitter.settings != *settings {
+                        emitter.settings = settings.clone();
+                    }
+                }
+                None => commands.entity(entity).despawn(),
+            }
+        }
+        for (index, settings) in wanted.iter().enumerate() {
+            if !present[index] {
+                let index = index as u32;
+                commands.spawn((
+                    Emitter {
+                        effect: id,
+                        index,
+                        settings: settings.clone(),
+                    },
+                    EmitterState::new(effect.settings().seed, index),
+                ));
+            }
+        }
+    }
+}
+
+/// Emits this step's particles: for each emitter in (effect, index) order, bursts due in
+/// `[t, t + dt)` then the whole part of the rate accumulator, capped by the effect's capacity.
+pub fn emit_particles(
+    mut commands: Commands,
+    mut emitters: Query<(&Emitter, &mut EmitterState)>,
+    mut table: ResMut<EffectTable>,
+    mut ids: ResMut<ParticleIdAllocator>,
+    clock: Res<SimClock>,
+) {
+    let dt = clock.dt;
+    let mut order: Vec<_> = emitters.iter_mut().collect();
+    order.sort_unstable_by_key(|(e, _)| (e.effect, e.index));
+    let mut batch = Vec::new();
+    for (emitter, mut state) in order {
+        let Some(slot) = table.slot_mut(emitter.effect) else {
+            continue;
+        };
+        let start = state.elapsed;
+        let end = start + dt;
+        let mut due: u64 = emitter
+            .settings
+            .bursts
+            .iter()
+            .filter(|b| b.time >= start && b.time < end)
+            .map(|b| u64::from(b.count))
+            .sum();
+        state.accumulator += emitter.settings.rate * dt;
+        // 1e-9 absorbs the round-off of summing dt, so r*T that is an integer counts whole.
+        let whole = (state.accumulator + 1e-9).floor();
+        state.accumulator = (state.accumulator - whole).max(0.0);
+        due += whole as u64;
+        state.elapsed = end;
+
+        let capacity = u64::from(slot.params.capacity);
+        let room = capacity.saturating_sub(u64::from(slot.stats.alive));
+        let n = due.min(room);
+        state.refused += due - n;
+        slot.stats.refused += due - n;
+        for _ in 0..n {
+            let (x, v, m, life) = emitter.settings.sample_particle(&mut state.rng);
+            batch.push(ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life));
+        }
+        state.emitted += n;
+        slot.stats.spawned += n;
+        slot.stats.alive += n as u32;
+    }
+    if !batch.is_empty() {
+        commands.spawn_batch(batch);
+    }
+}

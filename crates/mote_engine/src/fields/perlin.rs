@@ -1,0 +1,105 @@
+//! Perlin vector noise from the `noise` crate (Perlin's improved noise, fBm octaves).
+
+use glam::Vec3;
+use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
+use serde::{Deserialize, Serialize};
+
+use crate::validate::Validator;
+
+/// Perlin noise as a velocity: three decorrelated fBm samples (one generator per component,
+/// seeds `seed`, `seed + 1000`, `seed + 2000`), each
+///
+/// `n(x) = (sum_k gain^(k+1) perlin_k(frequency lacunarity^k x)) / sum_k gain^(k+1)`
+///
+/// (the `noise` crate's `Fbm`, normalised so one octave is plain Perlin), scaled by
+/// `amplitude`: `u(x) = amplitude (n_0(x), n_1(x), n_2(x))`, each component in
+/// `[-amplitude, amplitude]`. Exactly zero at lattice points of the first octave.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerlinSettings {
+    /// Peak speed (m/s), >= 0.
+    pub amplitude: f32,
+    /// Spatial frequency of the first octave (1/m), > 0: features about `1/frequency` m wide.
+    pub frequency: f32,
+    /// Octaves of fBm, 1..=8. Default 1.
+    #[serde(default = "one")]
+    pub octaves: u32,
+    /// Frequency ratio between octaves, > 0. Default 2.
+    #[serde(default = "two")]
+    pub lacunarity: f32,
+    /// Amplitude ratio between octaves (persistence), in (0, 1]. Default 0.5.
+    #[serde(default = "half")]
+    pub gain: f32,
+    /// Noise seed. Default 0.
+    #[serde(default)]
+    pub seed: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+fn two() -> f32 {
+    2.0
+}
+fn half() -> f32 {
+    0.5
+}
+
+/// Most octaves accepted.
+pub const MAX_OCTAVES: u32 = 8;
+
+impl PerlinSettings {
+    /// Checks the parameters.
+    pub fn validate(&self, v: &mut Validator) {
+        v.non_negative("amplitude", self.amplitude.into());
+        v.positive("frequency", self.frequency.into());
+        if !(1..=MAX_OCTAVES).contains(&self.octaves) {
+            v.fail(
+                "octaves",
+                format!("octaves must lie in 1..={MAX_OCTAVES} (got {})", self.octaves),
+            );
+        }
+        v.positive("lacunarity", self.lacunarity.into());
+        if v.finite("gain", self.gain.into()) && !(self.gain > 0.0 && self.gain <= 1.0) {
+            v.fail("gain", format!("gain must lie in (0, 1] (got {})", self.gain));
+        }
+    }
+}
+
+/// Built generators of a [`PerlinSettings`].
+#[derive(Clone, Debug)]
+pub struct PerlinVector {
+    amplitude: f64,
+    components: [Fbm<Perlin>; 3],
+}
+
+impl PerlinVector {
+    /// Builds the three generators.
+    #[must_use]
+    pub fn new(s: &PerlinSettings) -> Self {
+        let make = |offset: u32| {
+            Fbm::<Perlin>::new(s.seed.wrapping_add(offset))
+                .set_octaves(s.octaves as usize)
+                .set_frequency(s.frequency.into())
+                .set_lacunarity(s.lacunarity.into())
+                .set_persistence(s.gain.into())
+        };
+        Self {
+            amplitude: s.amplitude.into(),
+            components: [make(0), make(1000), make(2000)],
+        }
+    }
+
+    /// The noise velocity at `x` (m/s).
+    #[must_use]
+    #[inline]
+    pub fn sample(&self, x: Vec3) -> Vec3 {
+        let p = [f64::from(x.x), f64::from(x.y), f64::from(x.z)];
+        let a = self.amplitude;
+        Vec3::new(
+            (a * self.components[0].get(p)) as f32,
+            (a * self.components[1].get(p)) as f32,
+            (a * self.components[2].get(p)) as f32,
+        )
+    }
+}

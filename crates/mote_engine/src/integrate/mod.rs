@@ -1,0 +1,68 @@
+//! Integrate stage: advances velocity and position from `a = F / m`.
+//!
+//! The stage first saves `x(t)` in [`PreviousPosition`] (for the collide stage's average
+//! velocity and for render interpolation), then applies the effect's [`Integrator`].
+//!
+//! Methods that need forces at a state other than the current one (predictor steps, implicit
+//! solves) evaluate the effect's force kernels (pure functions of `x`, `v`, `m`, see
+//! [`LinearForces`](crate::forces::LinearForces)) at that state; the stage order does not
+//! change.
+
+mod euler;
+
+pub use euler::{forward_euler, symplectic_euler};
+
+use bevy_ecs::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::components::{EffectId, Force, Mass, Position, PreviousPosition, Velocity};
+use crate::effect::EffectTable;
+use crate::parallel::{Parallelism, for_each_particle};
+use crate::simulation::SimClock;
+
+/// Time integrator of an effect.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Integrator {
+    /// Symplectic Euler, velocity first ([`symplectic_euler`]).
+    #[default]
+    SymplecticEuler,
+    /// Forward Euler ([`forward_euler`]).
+    ForwardEuler,
+}
+
+impl Integrator {
+    /// Every integrator.
+    pub const ALL: [Integrator; 2] = [Integrator::SymplecticEuler, Integrator::ForwardEuler];
+}
+
+/// Integrate stage, built-in part. Reads force and mass; writes position, previous position and
+/// velocity.
+pub fn integrate_particles(
+    mut q: Query<(
+        &mut Position,
+        &mut PreviousPosition,
+        &mut Velocity,
+        &Force,
+        &Mass,
+        &EffectId,
+    )>,
+    table: Res<EffectTable>,
+    clock: Res<SimClock>,
+    par: Res<Parallelism>,
+) {
+    let table = &*table;
+    let dt = clock.dt as f32;
+    for_each_particle!(q, par, |(mut x, mut prev, mut v, f, m, effect)| {
+        let Some(p) = table.params(*effect) else {
+            return;
+        };
+        prev.0 = x.0;
+        let a = f.0 / m.0;
+        let (nx, nv) = match p.integrator {
+            Integrator::SymplecticEuler => symplectic_euler(x.0, v.0, a, dt),
+            Integrator::ForwardEuler => forward_euler(x.0, v.0, a, dt),
+        };
+        x.0 = nx;
+        v.0 = nv;
+    });
+}

@@ -1,0 +1,51 @@
+//! # Mote engine
+//!
+//! Particles are entities with [`Position`], [`Velocity`], [`Mass`], a [`Force`]
+//! accumulator, [`Age`], [`Lifetime`], a stable [`ParticleId`] and the [`EffectId`] of the
+//! effect whose settings act on them. Each fixed step runs the stages of [`MoteSystems`] in
+//! one order, written once in [`schedule::configure_stages`]:
+//!
+//! | stage | module | built-in methods |
+//! |---|---|---|
+//! | [`MoteSystems::Emit`] | [`emit`] | rate with fractional accumulation, bursts, point/sphere/box/cone shapes |
+//! | [`MoteSystems::ClearForces`] | [`forces`] | `F = 0` |
+//! | [`MoteSystems::AccumulateForces`] | [`forces`] | gravity `m g`, drag `-D (v - v_wind)` |
+//! | [`MoteSystems::Advect`] | [`fields`] | constant + Perlin noise velocity fields, as wind `-D_f (v - u(x))` |
+//! | [`MoteSystems::Integrate`] | [`integrate`] | symplectic Euler, forward Euler |
+//! | [`MoteSystems::Collide`] | [`collide`] | planes, restitution, dry friction `vT' = max(0, 1 - mu dvN/|vT|) vT`, implementation 1 |
+//! | [`MoteSystems::Lifecycle`] | [`lifecycle`] | aging, expiry, invalid-state removal, capacity |
+//!
+//! Units are SI: m, s, kg, N. Drive it with [`Simulation`]: [`Simulation::step`],
+//! [`Simulation::advance`] for a game loop, [`Simulation::run_stage`] for tests.
+
+pub mod collide;
+pub mod components;
+pub mod effect;
+pub mod emit;
+pub mod fields;
+pub mod forces;
+pub mod integrate;
+pub mod lifecycle;
+pub mod parallel;
+pub mod schedule;
+pub mod simulation;
+pub mod snapshot;
+pub mod validate;
+
+pub use components::{
+    Age, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position, PreviousPosition,
+    Velocity,
+};
+pub use effect::{Effect, EffectParams, EffectSettings, EffectStats, EffectTable, spawn_effect};
+pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};
+pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
+pub use forces::ForceSettings;
+pub use integrate::Integrator;
+pub use collide::{ColliderSettings, Material, PlaneSettings};
+pub use parallel::Parallelism;
+pub use schedule::{ActiveStages, MoteSchedule, MoteSystems};
+pub use simulation::{FrameReport, SimClock, Simulation, StepConfig, StepError};
+pub use validate::{Issue, ValidationErrors};
+
+/// Re-export of glam's `Vec3`, the vector type of every component.
+pub use glam::Vec3;

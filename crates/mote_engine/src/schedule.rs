@@ -1,0 +1,132 @@
+//! The stage order: one [`SystemSet`] enum, wired once by [`configure_stages`].
+//!
+//! ```text
+//! Emit -> ClearForces -> AccumulateForces -> Advect -> Integrate -> Collide -> Lifecycle
+//! ```
+//!
+//! A user system joins a stage with `.in_set(MoteSystems::AccumulateForces)` (or through
+//! [`Simulation::add_systems`](crate::Simulation::add_systems)); it then runs after every system
+//! of the stages before it and before every system of the stages after it.
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::ScheduleLabel;
+
+use crate::{collide, emit, fields, forces, integrate, lifecycle};
+
+/// The schedule Mote's fixed step runs in when driven by [`Simulation`](crate::Simulation).
+#[derive(ScheduleLabel, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct MoteSchedule;
+
+/// The stages of one fixed step, in the order they run. Each is a public set: add systems to it
+/// with `.in_set(...)`.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum MoteSystems {
+    /// Brings effect settings into the per-step tables (hot reload lands here), then emitters
+    /// spawn new particles (rate with fractional accumulation, bursts, shapes).
+    /// Writes: new particle entities, emitter state, [`EffectStats`](crate::EffectStats).
+    Emit,
+    /// Sets every particle's [`Force`](crate::Force) to zero.
+    ClearForces,
+    /// Adds each effect's forces into [`Force`](crate::Force) (gravity `m g`, drag
+    /// `-D (v - v_wind)`, ...). Reads position, velocity and mass.
+    AccumulateForces,
+    /// Samples each effect's velocity fields `u(x)` (constant, Perlin noise, ...) at the
+    /// particles and applies them: as wind, the force `-D_f (v - u(x))` into
+    /// [`Force`](crate::Force).
+    Advect,
+    /// Advances velocity and position by the effect's integrator from `a = F / m`, after saving
+    /// `x(t)` in [`PreviousPosition`](crate::PreviousPosition).
+    Integrate,
+    /// Checks the candidate positions against the effect's colliders and applies the collision
+    /// response (restitution and friction) on the step's average velocity, replaying the
+    /// position (the notes' numerical implementation 1).
+    Collide,
+    /// Ages particles, despawns those whose age reached their lifetime, removes (and counts)
+    /// particles whose state is not finite, and enforces each effect's capacity.
+    Lifecycle,
+}
+
+impl MoteSystems {
+    /// Every stage, in run order.
+    pub const ALL: [MoteSystems; 7] = [
+        MoteSystems::Emit,
+        MoteSystems::ClearForces,
+        MoteSystems::AccumulateForces,
+        MoteSystems::Advect,
+        MoteSystems::Integrate,
+        MoteSystems::Collide,
+        MoteSystems::Lifecycle,
+    ];
+}
+
+/// Which stages run when the schedule runs: all of them (a step), or just one
+/// ([`Simulation::run_stage`](crate::Simulation::run_stage), for headless tests).
+///
+/// A missing resource means [`ActiveStages::All`], so a schedule built by a Bevy app without
+/// this resource runs every stage.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ActiveStages {
+    /// Every stage runs.
+    #[default]
+    All,
+    /// Only this stage runs.
+    Only(MoteSystems),
+}
+
+fn stage_is_active(stage: MoteSystems) -> impl FnMut(Option<Res<ActiveStages>>) -> bool + Clone {
+    move |active: Option<Res<ActiveStages>>| match active.as_deref() {
+        None | Some(ActiveStages::All) => true,
+        Some(ActiveStages::Only(only)) => *only == stage,
+    }
+}
+
+/// Wires the stage order into `schedule`: the one place the order is written.
+pub fn configure_stages(schedule: &mut Schedule) {
+    use MoteSystems::*;
+    schedule.configure_sets(
+        (
+            Emit.run_if(stage_is_active(Emit)),
+            ClearForces.run_if(stage_is_active(ClearForces)),
+            AccumulateForces.run_if(stage_is_active(AccumulateForces)),
+            Advect.run_if(stage_is_active(Advect)),
+            Integrate.run_if(stage_is_active(Integrate)),
+            Collide.run_if(stage_is_active(Collide)),
+            Lifecycle.run_if(stage_is_active(Lifecycle)),
+        )
+            .chain(),
+    );
+}
+
+/// Adds the stage order and Mote's built-in systems (one block per stage) to `schedule`.
+pub fn add_mote_systems(schedule: &mut Schedule) {
+    configure_stages(schedule);
+
+    // Emit: settings into tables, emitters in step with their effect, then spawn.
+    schedule.add_systems(
+        (
+            crate::effect::sync_effect_table,
+            emit::sync_emitters,
+            emit::emit_particles,
+        )
+            .chain()
+            .in_set(MoteSystems::Emit),
+    );
+
+    // Clear forces.
+    schedule.add_systems(forces::clear_forces.in_set(MoteSystems::ClearForces));
+
+    // Accumulate forces: gravity and drag, in one pass per particle.
+    schedule.add_systems(forces::accumulate_linear_forces.in_set(MoteSystems::AccumulateForces));
+
+    // Advect: velocity fields acting as wind.
+    schedule.add_systems(fields::apply_velocity_fields.in_set(MoteSystems::Advect));
+
+    // Integrate: the effect's integrator.
+    schedule.add_systems(integrate::integrate_particles.in_set(MoteSystems::Integrate));
+
+    // Collide: planes, restitution and dry friction.
+    schedule.add_systems(collide::collide_particles.in_set(MoteSystems::Collide));
+
+    // Lifecycle: age, kill, remove non-finite, cull to capacity.
+    schedule.add_systems(lifecycle::lifecycle.in_set(MoteSystems::Lifecycle));
+}

@@ -1,0 +1,280 @@
+//! Fixed-step stepping for a game loop, and stage-by-stage stepping for headless tests.
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{
+    IntoScheduleConfigs, ScheduleBuildSettings, ScheduleLabel, SingleThreadedExecutor,
+};
+use bevy_ecs::system::ScheduleSystem;
+
+use crate::components::EffectId;
+use crate::effect::{EffectSettings, EffectStats, EffectTable, spawn_effect};
+use crate::emit::ParticleIdAllocator;
+use crate::lifecycle::OrphanCount;
+use crate::parallel::{Parallelism, init_compute_pool};
+use crate::schedule::{ActiveStages, MoteSchedule, MoteSystems, add_mote_systems};
+use crate::validate::ValidationErrors;
+
+/// The fixed-step clock, read by the stage systems.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct SimClock {
+    /// Fixed step (s), > 0.
+    pub dt: f64,
+    /// Simulated time at the start of the current step (s).
+    pub time: f64,
+    /// Steps completed.
+    pub step: u64,
+}
+
+impl Default for SimClock {
+    fn default() -> Self {
+        Self {
+            dt: crate::effect::DEFAULT_DT,
+            time: 0.0,
+            step: 0,
+        }
+    }
+}
+
+/// Parameters of the fixed-step loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepConfig {
+    /// Fixed step `dt` (s), finite and > 0. Default 1/60.
+    pub dt: f64,
+    /// Most steps one [`Simulation::advance`] call runs (no spiral of death): frame time beyond
+    /// `max_steps_per_frame * dt` is dropped and reported. Default 8.
+    pub max_steps_per_frame: u32,
+}
+
+impl Default for StepConfig {
+    fn default() -> Self {
+        Self {
+            dt: crate::effect::DEFAULT_DT,
+            max_steps_per_frame: 8,
+        }
+    }
+}
+
+/// A rejected time value.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// The fixed step must be finite and > 0.
+    #[error("time step dt must be finite and > 0 (got {0})")]
+    InvalidDt(f64),
+    /// A frame time must be finite and >= 0.
+    #[error("frame time must be finite and >= 0 (got {0})")]
+    InvalidFrameTime(f64),
+    /// At least one step per frame is needed.
+    #[error("max_steps_per_frame must be >= 1")]
+    NoStepsPerFrame,
+}
+
+/// What one [`Simulation::advance`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameReport {
+    /// Fixed steps run.
+    pub steps: u32,
+    /// Frame time thrown away because more than `max_steps_per_frame` steps were due (s).
+    pub dropped: f64,
+    /// Interpolation factor in [0, 1): how far the host's time is between the previous and
+    /// the current step. Render `previous.lerp(position, alpha)`.
+    pub alpha: f64,
+}
+
+/// Mote's simulation: a [`World`] with the stage schedule installed, a fixed-step accumulator
+/// and the clock.
+pub struct Simulation {
+    world: World,
+    schedule: Schedule,
+    config: StepConfig,
+    accumulator: f64,
+}
+
+impl Simulation {
+    /// A new empty world with Mote installed.
+    pub fn new(config: StepConfig) -> Result<Self, StepError> {
+        Self::with_world(World::new(), config)
+    }
+
+    /// Installs Mote on an existing world: resources, and the schedule with every stage.
+    pub fn with_world(mut world: World, config: StepConfig) -> Result<Self, StepError> {
+        validate_config(&config)?;
+        init_compute_pool();
+        install_resources(&mut world);
+        world.resource_mut::<SimClock>().dt = config.dt;
+        let mut schedule = Schedule::new(MoteSchedule);
+        schedule.set_executor(SingleThreadedExecutor::new());
+        add_mote_systems(&mut schedule);
+        Ok(Self {
+            world,
+            schedule,
+            config,
+            accumulator: 0.0,
+        })
+    }
+
+    /// The world.
+    #[must_use]
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The world, mutably: spawn particles, move emitters, read state.
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// The schedule (for build settings, or inspecting its graph).
+    pub fn schedule_mut(&mut self) -> &mut Schedule {
+        &mut self.schedule
+    }
+
+    /// Adds systems to a stage: `sim.add_systems(MoteSystems::AccumulateForces, my_force)`.
+    pub fn add_systems<M>(
+        &mut self,
+        stage: MoteSystems,
+        systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
+    ) -> &mut Self {
+        self.schedule.add_systems(systems.in_set(stage));
+        self
+    }
+
+    /// Spawns an effect from settings (validated first).
+    pub fn spawn_effect(
+        &mut self,
+        settings: EffectSettings,
+    ) -> Result<(Entity, EffectId), ValidationErrors> {
+        spawn_effect(&mut self.world, settings)
+    }
+
+    /// Counters of a live effect.
+    #[must_use]
+    pub fn effect_stats(&self, id: EffectId) -> Option<EffectStats> {
+        self.world.resource::<EffectTable>().stats(id)
+    }
+
+    /// The step configuration.
+    #[must_use]
+    pub fn config(&self) -> StepConfig {
+        self.config
+    }
+
+    /// Changes the fixed step (s). A non-finite or non-positive `dt` is an error and changes
+    /// nothing.
+    pub fn set_dt(&mut self, dt: f64) -> Result<(), StepError> {
+        validate_config(&StepConfig { dt, ..self.config })?;
+        self.config.dt = dt;
+        self.world.resource_mut::<SimClock>().dt = dt;
+        Ok(())
+    }
+
+    /// Changes the most steps per frame (>= 1).
+    pub fn set_max_steps_per_frame(&mut self, n: u32) -> Result<(), StepError> {
+        validate_config(&StepConfig {
+            max_steps_per_frame: n,
+            ..self.config
+        })?;
+        self.config.max_steps_per_frame = n;
+        Ok(())
+    }
+
+    /// Splits per-particle work over the compute pool (`true`, the default) or runs it on
+    /// one thread. Results are identical either way.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.world.resource_mut::<Parallelism>().parallel = parallel;
+    }
+
+    /// Simulated time (s) and steps completed.
+    #[must_use]
+    pub fn clock(&self) -> SimClock {
+        *self.world.resource::<SimClock>()
+    }
+
+    /// Runs one fixed step: every stage, in order; then advances the clock by `dt`.
+    pub fn step(&mut self) {
+        *self.world.resource_mut::<ActiveStages>() = ActiveStages::All;
+        self.schedule.run(&mut self.world);
+        let mut clock = self.world.resource_mut::<SimClock>();
+        clock.step += 1;
+        clock.time += clock.dt;
+    }
+
+    /// Runs exactly one stage (its built-in and user systems) with the current `dt`; the
+    /// clock does not move. For headless, stage-by-stage tests.
+    pub fn run_stage(&mut self, stage: MoteSystems) {
+        *self.world.resource_mut::<ActiveStages>() = ActiveStages::Only(stage);
+        self.schedule.run(&mut self.world);
+        *self.world.resource_mut::<ActiveStages>() = ActiveStages::All;
+    }
+
+    /// Feeds a frame's time to the fixed-step accumulator and runs the steps that are due, at
+    /// most `max_steps_per_frame`; time beyond that is dropped and reported. `frame_dt = 0`
+    /// changes nothing. A negative, NaN or infinite `frame_dt` is an error and changes nothing.
+    pub fn advance(&mut self, frame_dt: f64) -> Result<FrameReport, StepError> {
+        if !frame_dt.is_finite() || frame_dt < 0.0 {
+            return Err(StepError::InvalidFrameTime(frame_dt));
+        }
+        let dt = self.config.dt;
+        self.accumulator += frame_dt;
+        let due = (self.accumulator / dt).floor();
+        let max = f64::from(self.config.max_steps_per_frame);
+        let steps = due.min(max);
+        let dropped = (due - steps) * dt;
+        self.accumulator -= due * dt;
+        // Round-off may leave the remainder a hair outside [0, dt).
+        self.accumulator = self.accumulator.clamp(0.0, dt * (1.0 - f64::EPSILON));
+        for _ in 0..steps as u32 {
+            self.step();
+        }
+        Ok(FrameReport {
+            steps: steps as u32,
+            dropped,
+            alpha: self.accumulator / dt,
+        })
+    }
+
+    /// The interpolation factor for the current accumulator, in [0, 1).
+    #[must_use]
+    pub fn alpha(&self) -> f64 {
+        self.accumulator / self.config.dt
+    }
+}
+
+fn validate_config(config: &StepConfig) -> Result<(), StepError> {
+    if !config.dt.is_finite() || config.dt <= 0.0 {
+        return Err(StepError::InvalidDt(config.dt));
+    }
+    if config.max_steps_per_frame == 0 {
+        return Err(StepError::NoStepsPerFrame);
+    }
+    Ok(())
+}
+
+/// Inserts the resources Mote's systems read (keeping any already present). A Bevy app that
+/// adds Mote's systems to its own schedule calls this once on its world.
+pub fn install_resources(world: &mut World) {
+    world.init_resource::<SimClock>();
+    world.init_resource::<EffectTable>();
+    world.init_resource::<ParticleIdAllocator>();
+    world.init_resource::<Parallelism>();
+    world.init_resource::<ActiveStages>();
+    world.init_resource::<OrphanCount>();
+}
+
+/// Builds a schedule with every stage and ambiguity detection at error level, initialises it
+/// on `world` and returns the build result: `Ok` when no two systems of a stage conflict
+/// without an order.
+pub fn check_schedule_ambiguities(
+    world: &mut World,
+    label: impl ScheduleLabel,
+    extra: impl FnOnce(&mut Schedule),
+) -> Result<(), bevy_ecs::schedule::ScheduleBuildError> {
+    install_resources(world);
+    let mut schedule = Schedule::new(label);
+    schedule.set_build_settings(ScheduleBuildSettings {
+        ambiguity_detection: bevy_ecs::schedule::LogLevel::Error,
+        ..Default::default()
+    });
+    add_mote_systems(&mut schedule);
+    extra(&mut schedule);
+    schedule.initialize(world).map(|_| ())
+}

@@ -1,0 +1,170 @@
+//! # Mote presets
+//!
+//! One RON file describes one effect: an [`EffectSettings`] (emitters, forces, fields,
+//! colliders, time step, integrator, seed, duration, capacity). Loading is two passes:
+//!
+//! 1. **parse**: RON into the typed settings. Unknown fields are errors
+//!    (`deny_unknown_fields`); a syntax or type error reports `file:line:col`, the field path
+//!    and ron's reason;
+//! 2. **validate**: [`EffectSettings::validate`] rejects NaN and infinities (RON accepts `NaN`
+//!    and `inf` literals), masses and lifetimes <= 0, dt <= 0, restitution outside [0, 1],
+//!    negative friction, ...; each problem is reported at the `file:line:col` of its field.
+//!
+//! Presets are read with ron's `unwrap_variant_newtypes` and `implicit_some` extensions, so a
+//! collider is written `Plane(normal: (0.0, 1.0, 0.0), offset: 0.0)`, not
+//! `Plane((normal: ...))`.
+
+mod locate;
+
+pub use locate::{LineCol, locate};
+
+use std::fmt;
+use std::path::Path;
+
+use mote_engine::EffectSettings;
+use ron::extensions::Extensions;
+
+/// The shipped fountain preset (`assets/presets/fountain.ron`): a fountain stirred by noise that
+/// falls, bounces and slides on the ground. The `mote` binary runs it when given no file.
+pub const FOUNTAIN: &str = include_str!("../../../assets/presets/fountain.ron");
+
+/// Name under which [`FOUNTAIN`] reports its errors.
+pub const FOUNTAIN_NAME: &str = "assets/presets/fountain.ron";
+
+/// One problem in a preset, with its place.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Diagnostic {
+    /// The file (or source name).
+    pub file: String,
+    /// Line and column of the offending value.
+    pub at: LineCol,
+    /// Field path, e.g. `emitters[0].lifetime` (empty at the root).
+    pub path: String,
+    /// Why.
+    pub message: String,
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}: ", self.file, self.at.line, self.at.col)?;
+        if !self.path.is_empty() {
+            write!(f, "{}: ", self.path)?;
+        }
+        write!(f, "{}", self.message)
+    }
+}
+
+/// Why a preset could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum PresetError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The text is not a valid preset (syntax, unknown field, wrong type).
+    #[error("{0}")]
+    Parse(Diagnostic),
+    /// The preset parsed but has invalid values.
+    #[error("{}", display_all(.0))]
+    Invalid(Vec<Diagnostic>),
+}
+
+fn display_all(d: &[Diagnostic]) -> String {
+    d.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n")
+}
+
+impl PresetError {
+    /// Every diagnostic (empty for I/O errors).
+    #[must_use]
+    pub fn diagnostics(&self) -> Vec<&Diagnostic> {
+        match self {
+            PresetError::Io { .. } => Vec::new(),
+            PresetError::Parse(d) => vec![d],
+            PresetError::Invalid(ds) => ds.iter().collect(),
+        }
+    }
+}
+
+/// The RON options presets are read and written with.
+#[must_use]
+pub fn ron_options() -> ron::Options {
+    ron::Options::default()
+        .with_default_extension(Extensions::UNWRAP_VARIANT_NEWTYPES | Extensions::IMPLICIT_SOME)
+}
+
+/// Parses and validates a preset. `file` names the source in diagnostics.
+pub fn parse_preset(src: &str, file: &str) -> Result<EffectSettings, PresetError> {
+    let settings = parse_unvalidated(src, file)?;
+    if let Err(errors) = settings.validate() {
+        let diagnostics = errors
+            .0
+            .into_iter()
+            .map(|issue| Diagnostic {
+                file: file.to_owned(),
+                at: locate(src, &issue.path).unwrap_or(LineCol { line: 1, col: 1 }),
+                path: issue.path,
+                message: issue.message,
+            })
+            .collect();
+        return Err(PresetError::Invalid(diagnostics));
+    }
+    Ok(settings)
+}
+
+/// Parses a preset without the validation pass (syntax, unknown fields and types only).
+pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, PresetError> {
+    let options = ron_options();
+    let parse_error = |path: String, e: ron::error::SpannedError| {
+        PresetError::Parse(Diagnostic {
+            file: file.to_owned(),
+            at: LineCol {
+                line: e.span.start.line,
+                col: e.span.start.col,
+            },
+            path,
+            message: e.code.to_string(),
+        })
+    };
+    let mut de = ron::Deserializer::from_str_with_options(src, &options)
+        .map_err(|e| parse_error(String::new(), e))?;
+    let settings: EffectSettings = match serde_path_to_error::deserialize(&mut de) {
+        Ok(s) => s,
+        Err(e) => {
+            let path = e.path().to_string();
+            let path = if path == "." { String::new() } else { path };
+            let spanned = de.span_error(e.into_inner());
+            return Err(parse_error(path, spanned));
+        }
+    };
+    de.end()
+        .map_err(|e| parse_error(String::new(), de.span_error(e)))?;
+    Ok(settings)
+}
+
+/// Reads, parses and validates a preset file.
+pub fn load_preset(path: impl AsRef<Path>) -> Result<EffectSettings, PresetError> {
+    let path = path.as_ref();
+    let file = path.display().to_string();
+    let src = std::fs::read_to_string(path).map_err(|source| PresetError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    parse_preset(&src, &file)
+}
+
+/// The built-in fountain, parsed.
+pub fn fountain() -> EffectSettings {
+    parse_preset(FOUNTAIN, FOUNTAIN_NAME).expect("the shipped fountain preset is valid")
+}
+
+/// Writes settings as a pretty RON preset that [`parse_preset`] reads back to equal settings.
+pub fn to_ron_string(settings: &EffectSettings) -> Result<String, ron::Error> {
+    let pretty = ron::ser::PrettyConfig::new()
+        .struct_names(false)
+        .extensions(Extensions::UNWRAP_VARIANT_NEWTYPES | Extensions::IMPLICIT_SOME);
+    ron_options().to_string_pretty(settings, pretty)
+}
