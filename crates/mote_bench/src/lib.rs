@@ -1,1 +1,267 @@
-//! stub
+//! Benchmark scenes shared by the criterion benches and `mote bench`, and the practical floor
+//! they are compared with: a plain fused struct-of-arrays loop doing the same math.
+//!
+//! The scenes are the fountain preset's per-particle pipeline without emission: `n` particles
+//! spread over the fountain's volume, stepped with every stage (the emit stage finds no
+//! emitter). Both sides call the same force, field, integrator and collision kernels of the
+//! engine, so they do exactly the same arithmetic; the ratio is the cost of the ECS pipeline
+//! (separate stage passes over component columns, change ticks, per-particle effect lookups)
+//! over one fused pass.
+
+use std::time::Instant;
+
+use bevy_tasks::ComputeTaskPool;
+use glam::Vec3;
+use mote_engine::effect::EffectParams;
+use mote_engine::{
+    EffectSettings, Force, Mass, ParticleBundle, ParticleId, Position, Simulation, StepConfig,
+    Velocity, integrate, lifecycle,
+};
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+/// A benchmark scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scenario {
+    /// The fountain's pipeline: gravity, drag, constant + 2-octave Perlin wind, symplectic
+    /// Euler, ground with restitution and dry friction, lifecycle.
+    Fountain,
+    /// The same without the noise field: gravity, drag, symplectic Euler, ground, lifecycle.
+    FountainNoiseless,
+}
+
+impl Scenario {
+    /// Every scene.
+    pub const ALL: [Scenario; 2] = [Scenario::Fountain, Scenario::FountainNoiseless];
+
+    /// Name used in reports.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Scenario::Fountain => "fountain",
+            Scenario::FountainNoiseless => "fountain_noiseless",
+        }
+    }
+
+    /// The scene's effect settings: the fountain without emitters, sized for `n` particles.
+    #[must_use]
+    pub fn settings(self, n: usize) -> EffectSettings {
+        let mut s = mote_preset::fountain();
+        s.emitters.clear();
+        s.capacity = u32::try_from(n).unwrap_or(u32::MAX);
+        if self == Scenario::FountainNoiseless {
+            s.fields.clear();
+        }
+        s
+    }
+}
+
+/// Initial particle states of a scene: uniform in a 4 m x 3 m x 4 m box above the ground,
+/// random velocities up to 3 m/s per axis, the fountain's masses, lifetimes long enough that
+/// none expires during a benchmark.
+#[must_use]
+pub fn initial_particles(n: usize, seed: u64) -> Vec<(Vec3, Vec3, f32)> {
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let x = Vec3::new(
+                rng.random_range(-2.0..2.0),
+                rng.random_range(0.0..3.0),
+                rng.random_range(-2.0..2.0),
+            );
+            let v = Vec3::new(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            );
+            (x, v, rng.random_range(0.01..0.02))
+        })
+        .collect()
+}
+
+/// Lifetime given to benchmark particles (s): longer than any benchmark runs.
+pub const BENCH_LIFETIME: f32 = 1.0e6;
+
+/// A simulation holding the scene with `n` particles.
+#[must_use]
+pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulation {
+    let settings = scenario.settings(n);
+    let mut sim = Simulation::new(StepConfig {
+        dt: settings.dt,
+        max_steps_per_frame: 8,
+    })
+    .expect("the fountain's dt is valid");
+    let (_, effect) = sim
+        .spawn_effect(settings)
+        .expect("the fountain preset is valid");
+    sim.set_parallel(parallel);
+    let particles = initial_particles(n, 1);
+    sim.world_mut()
+        .spawn_batch(particles.into_iter().enumerate().map(move |(i, (x, v, m))| {
+            ParticleBundle::new(ParticleId(i as u64), effect, x, v, m, BENCH_LIFETIME)
+        }));
+    sim
+}
+
+/// The fused struct-of-arrays baseline: one array per quantity, one pass per step.
+pub struct Baseline {
+    params: EffectParams,
+    dt: f32,
+    position: Vec<Vec3>,
+    previous: Vec<Vec3>,
+    velocity: Vec<Vec3>,
+    mass: Vec<f32>,
+    age: Vec<f32>,
+    lifetime: Vec<f32>,
+}
+
+impl Baseline {
+    /// The same scene as [`build_simulation`], as plain arrays.
+    #[must_use]
+    pub fn new(scenario: Scenario, n: usize) -> Self {
+        let settings = scenario.settings(n);
+        let particles = initial_particles(n, 1);
+        Self {
+            params: EffectParams::compile(&settings),
+            dt: settings.dt as f32,
+            position: particles.iter().map(|p| p.0).collect(),
+            previous: particles.iter().map(|p| p.0).collect(),
+            velocity: particles.iter().map(|p| p.1).collect(),
+            mass: particles.iter().map(|p| p.2).collect(),
+            age: vec![0.0; n],
+            lifetime: vec![BENCH_LIFETIME; n],
+        }
+    }
+
+    /// Particles still valid and alive (the baseline keeps them in place; the count shows the
+    /// lifecycle check runs).
+    #[must_use]
+    pub fn alive(&self) -> usize {
+        (0..self.position.len())
+            .filter(|&i| self.age[i] < self.lifetime[i] && self.position[i].is_finite())
+            .count()
+    }
+
+    /// One fused step over every particle, split over the compute pool when `parallel`.
+    pub fn step(&mut self, parallel: bool) {
+        let threads = if parallel {
+            ComputeTaskPool::get().thread_num().max(1)
+        } else {
+            1
+        };
+        let n = self.position.len();
+        let chunk = n.div_ceil(threads).max(1);
+        let params = &self.params;
+        let dt = self.dt;
+        let chunks = self
+            .position
+            .chunks_mut(chunk)
+            .zip(self.previous.chunks_mut(chunk))
+            .zip(self.velocity.chunks_mut(chunk))
+            .zip(self.mass.chunks(chunk))
+            .zip(self.age.chunks_mut(chunk))
+            .zip(self.lifetime.chunks(chunk));
+        if threads == 1 {
+            for (((((x, p), v), m), a), l) in chunks {
+                fused_step(params, dt, x, p, v, m, a, l);
+            }
+        } else {
+            ComputeTaskPool::get().scope(|s| {
+                for (((((x, p), v), m), a), l) in chunks {
+                    s.spawn(async move { fused_step(params, dt, x, p, v, m, a, l) });
+                }
+            });
+        }
+    }
+}
+
+/// The whole per-particle pipeline in one loop: clear, forces, fields, integrate, collide,
+/// lifecycle, with the engine's kernels.
+#[allow(clippy::too_many_arguments)]
+fn fused_step(
+    params: &EffectParams,
+    dt: f32,
+    position: &mut [Vec3],
+    previous: &mut [Vec3],
+    velocity: &mut [Vec3],
+    mass: &[f32],
+    age: &mut [f32],
+    lifetime: &[f32],
+) {
+    for i in 0..position.len() {
+        let (x, v, m) = (position[i], velocity[i], mass[i]);
+        let mut f = params.forces.eval(v, m);
+        if !params.fields.fields.is_empty() {
+            f += params.fields.force(x, v);
+        }
+        let (mut nx, mut nv) = match params.integrator {
+            mote_engine::Integrator::SymplecticEuler => integrate::symplectic_euler(x, v, f / m, dt),
+            mote_engine::Integrator::ForwardEuler => integrate::forward_euler(x, v, f / m, dt),
+        };
+        params.colliders.resolve(x, &mut nx, &mut nv, dt);
+        previous[i] = x;
+        position[i] = nx;
+        velocity[i] = nv;
+        age[i] += dt;
+        let valid = lifecycle::state_is_valid(
+            &Position(nx),
+            &Velocity(nv),
+            &Force(f),
+            &Mass(m),
+        );
+        if !valid || age[i] >= lifetime[i] {
+            // A real loop would swap-remove here; benchmark particles never expire.
+            age[i] = age[i].min(lifetime[i]);
+        }
+    }
+}
+
+/// One benchmark result: ns per particle per step, Mote's ECS pipeline against the fused
+/// baseline, measured in the same run.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchRecord {
+    /// Scene name.
+    pub scenario: String,
+    /// Particles.
+    pub particles: usize,
+    /// Threads the work was split over (1, or the compute pool's size).
+    pub threads: usize,
+    /// Mote's pipeline (ns per particle per step).
+    pub mote_ns_per_particle_step: f64,
+    /// The fused struct-of-arrays loop (ns per particle per step).
+    pub baseline_ns_per_particle_step: f64,
+    /// `mote / baseline`.
+    pub ratio: f64,
+}
+
+/// Times `steps` steps (after `warmup`), returning ns per particle per step.
+fn time_steps(n: usize, warmup: usize, steps: usize, mut step: impl FnMut()) -> f64 {
+    for _ in 0..warmup {
+        step();
+    }
+    let start = Instant::now();
+    for _ in 0..steps {
+        step();
+    }
+    start.elapsed().as_secs_f64() * 1e9 / (steps as f64 * n as f64)
+}
+
+/// Runs one scene at `n` particles with one thread or all, Mote and baseline side by side.
+#[must_use]
+pub fn measure(scenario: Scenario, n: usize, parallel: bool, steps: usize) -> BenchRecord {
+    let pool = mote_engine::parallel::init_compute_pool();
+    let mut sim = build_simulation(scenario, n, parallel);
+    let mote = time_steps(n, 2, steps, || sim.step());
+    let mut base = Baseline::new(scenario, n);
+    let baseline = time_steps(n, 2, steps, || base.step(parallel));
+    std::hint::black_box(base.alive());
+    BenchRecord {
+        scenario: scenario.name().to_owned(),
+        particles: n,
+        threads: if parallel { pool } else { 1 },
+        mote_ns_per_particle_step: mote,
+        baseline_ns_per_particle_step: baseline,
+        ratio: mote / baseline,
+    }
+}
+
