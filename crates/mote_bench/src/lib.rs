@@ -96,10 +96,14 @@ pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulat
         .expect("the fountain preset is valid");
     sim.set_parallel(parallel);
     let particles = initial_particles(n, 1);
-    sim.world_mut()
-        .spawn_batch(particles.into_iter().enumerate().map(move |(i, (x, v, m))| {
-            ParticleBundle::new(ParticleId(i as u64), effect, x, v, m, BENCH_LIFETIME)
-        }));
+    sim.world_mut().spawn_batch(
+        particles
+            .into_iter()
+            .enumerate()
+            .map(move |(i, (x, v, m))| {
+                ParticleBundle::new(ParticleId(i as u64), effect, x, v, m, BENCH_LIFETIME)
+            }),
+    );
     sim
 }
 
@@ -195,7 +199,9 @@ fn fused_step(
             f += params.fields.force(x, v);
         }
         let (mut nx, mut nv) = match params.integrator {
-            mote_engine::Integrator::SymplecticEuler => integrate::symplectic_euler(x, v, f / m, dt),
+            mote_engine::Integrator::SymplecticEuler => {
+                integrate::symplectic_euler(x, v, f / m, dt)
+            }
             mote_engine::Integrator::ForwardEuler => integrate::forward_euler(x, v, f / m, dt),
         };
         params.colliders.resolve(x, &mut nx, &mut nv, dt);
@@ -203,12 +209,7 @@ fn fused_step(
         position[i] = nx;
         velocity[i] = nv;
         age[i] += dt;
-        let valid = lifecycle::state_is_valid(
-            &Position(nx),
-            &Velocity(nv),
-            &Force(f),
-            &Mass(m),
-        );
+        let valid = lifecycle::state_is_valid(&Position(nx), &Velocity(nv), &Force(f), &Mass(m));
         if !valid || age[i] >= lifetime[i] {
             // A real loop would swap-remove here; benchmark particles never expire.
             age[i] = age[i].min(lifetime[i]);
@@ -264,4 +265,3 @@ pub fn measure(scenario: Scenario, n: usize, parallel: bool, steps: usize) -> Be
         ratio: mote / baseline,
     }
 }
-

@@ -110,7 +110,10 @@ fn try_run(
 ) -> Result<(), RunError> {
     let (name, settings): (String, EffectSettings) = match &preset {
         Some(path) => (path.display().to_string(), load_preset(path)?),
-        None => (FOUNTAIN_NAME.to_owned(), parse_preset(FOUNTAIN, FOUNTAIN_NAME)?),
+        None => (
+            FOUNTAIN_NAME.to_owned(),
+            parse_preset(FOUNTAIN, FOUNTAIN_NAME)?,
+        ),
     };
     let seconds = seconds.unwrap_or(settings.duration);
     if !seconds.is_finite() || seconds <= 0.0 {
@@ -185,8 +188,7 @@ fn try_run(
         b.finish_and_clear();
     }
     if let (Some(mut w), Some(file)) = (writer, &dump) {
-        w.flush()
-            .map_err(|e| dump_err(file, csv::Error::from(e)))?;
+        w.flush().map_err(|e| dump_err(file, csv::Error::from(e)))?;
     }
     let wall = start.elapsed().as_secs_f64();
     let stats = sim.effect_stats(effect).unwrap_or_default();
@@ -201,7 +203,10 @@ fn try_run(
         stats.invalid,
         stats.refused
     );
-    println!("steps      {steps} of {dt} s ({:.3} s simulated)", sim.clock().time);
+    println!(
+        "steps      {steps} of {dt} s ({:.3} s simulated)",
+        sim.clock().time
+    );
     println!(
         "wall time  {wall:.3} s  ({:.3} ms per step)",
         wall * 1e3 / steps as f64

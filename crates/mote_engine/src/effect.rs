@@ -270,7 +270,10 @@ impl EffectTable {
 
 /// First system of the emit stage: compiles the settings of new and changed effects into the
 /// table and retires the entries of effects whose entity is gone.
-pub fn sync_effect_table(mut table: ResMut<EffectTable>, effects: Query<(Entity, &EffectId, Ref<Effect>)>) {
+pub fn sync_effect_table(
+    mut table: ResMut<EffectTable>,
+    effects: Query<(Entity, &EffectId, Ref<Effect>)>,
+) {
     let mut seen = vec![false; table.slots.len()];
     for (entity, &id, effect) in &effects {
         let i = id.index();

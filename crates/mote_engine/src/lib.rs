@@ -32,6 +32,7 @@ pub mod simulation;
 pub mod snapshot;
 pub mod validate;
 
+pub use collide::{ColliderSettings, Material, PlaneSettings};
 pub use components::{
     Age, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position, PreviousPosition,
     Velocity,
@@ -41,7 +42,6 @@ pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};
 pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
 pub use forces::ForceSettings;
 pub use integrate::Integrator;
-pub use collide::{ColliderSettings, Material, PlaneSettings};
 pub use parallel::Parallelism;
 pub use schedule::{ActiveStages, MoteSchedule, MoteSystems};
 pub use simulation::{FrameReport, SimClock, Simulation, StepConfig, StepError};

@@ -215,7 +215,9 @@ impl Simulation {
         }
         let dt = self.config.dt;
         self.accumulator += frame_dt;
-        let due = (self.accumulator / dt).floor();
+        // A relative 1e-9 of slack: frame times that add up to a whole number of steps (twelve
+        // 144 Hz frames are five 60 Hz steps) count as whole despite the round-off of the sum.
+        let due = (self.accumulator / dt + 1e-9).floor();
         let max = f64::from(self.config.max_steps_per_frame);
         let steps = due.min(max);
         let dropped = (due - steps) * dt;

@@ -49,7 +49,12 @@ pub fn state_hash(world: &mut World) -> u64 {
     for r in particles_by_id(world) {
         h.write_u64(r.id);
         h.write_u32(r.effect);
-        for c in r.position.to_array().into_iter().chain(r.velocity.to_array()) {
+        for c in r
+            .position
+            .to_array()
+            .into_iter()
+            .chain(r.velocity.to_array())
+        {
             h.write_u32(c.to_bits());
         }
         h.write_u32(r.mass.to_bits());

@@ -104,7 +104,10 @@ impl Validator {
         } else {
             self.fail(
                 field,
-                format!("{field} must be finite (got ({}, {}, {}))", value.x, value.y, value.z),
+                format!(
+                    "{field} must be finite (got ({}, {}, {}))",
+                    value.x, value.y, value.z
+                ),
             );
             false
         }

@@ -74,7 +74,10 @@ pub enum PresetError {
 }
 
 fn display_all(d: &[Diagnostic]) -> String {
-    d.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n")
+    d.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 impl PresetError {
@@ -121,10 +124,13 @@ pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, Preset
     let parse_error = |path: String, e: ron::error::SpannedError| {
         PresetError::Parse(Diagnostic {
             file: file.to_owned(),
-            at: LineCol {
-                line: e.span.start.line,
-                col: e.span.start.col,
-            },
+            at: skip_blanks(
+                src,
+                LineCol {
+                    line: e.span.start.line,
+                    col: e.span.start.col,
+                },
+            ),
             path,
             message: e.code.to_string(),
         })
@@ -143,6 +149,27 @@ pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, Preset
     de.end()
         .map_err(|e| parse_error(String::new(), de.span_error(e)))?;
     Ok(settings)
+}
+
+/// ron reports some errors at the cursor before the blanks that precede the offending value:
+/// move forward over them so the column is the value's own.
+fn skip_blanks(src: &str, at: LineCol) -> LineCol {
+    let Some(line) = src.lines().nth(at.line.saturating_sub(1)) else {
+        return at;
+    };
+    let blanks = line
+        .chars()
+        .skip(at.col.saturating_sub(1))
+        .take_while(|c| c.is_whitespace())
+        .count();
+    if at.col - 1 + blanks < line.chars().count() {
+        LineCol {
+            line: at.line,
+            col: at.col + blanks,
+        }
+    } else {
+        at
+    }
 }
 
 /// Reads, parses and validates a preset file.

@@ -83,7 +83,10 @@ fn tokenize(src: &str) -> Vec<Tok> {
             if i < chars.len() {
                 advance(&mut i, &mut line, &mut col);
             }
-            toks.push(Tok { kind: Kind::Other, at });
+            toks.push(Tok {
+                kind: Kind::Other,
+                at,
+            });
         } else if c == 'r' && matches!(chars.get(i + 1), Some('#') | Some('"')) {
             // Raw string r#"..."#.
             advance(&mut i, &mut line, &mut col);
@@ -102,14 +105,20 @@ fn tokenize(src: &str) -> Vec<Tok> {
                 }
                 advance(&mut i, &mut line, &mut col);
             }
-            toks.push(Tok { kind: Kind::Other, at });
+            toks.push(Tok {
+                kind: Kind::Other,
+                at,
+            });
         } else if c.is_alphabetic() || c == '_' {
             let mut s = String::new();
             while i < chars.len() && (chars[i].is_alphanumeric() || chars[i] == '_') {
                 s.push(chars[i]);
                 advance(&mut i, &mut line, &mut col);
             }
-            toks.push(Tok { kind: Kind::Ident(s), at });
+            toks.push(Tok {
+                kind: Kind::Ident(s),
+                at,
+            });
         } else {
             let kind = match c {
                 '(' | '[' | '{' => Kind::Open(c),

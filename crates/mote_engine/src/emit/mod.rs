@@ -69,7 +69,10 @@ impl Span {
             if self.0 > self.1 {
                 v.fail(
                     field,
-                    format!("{field} must have min <= max (got ({}, {}))", self.0, self.1),
+                    format!(
+                        "{field} must have min <= max (got ({}, {}))",
+                        self.0, self.1
+                    ),
                 );
             } else {
                 lower(v, self.0.into());
@@ -145,13 +148,16 @@ impl EmitterSettings {
     pub fn validate(&self, v: &mut Validator) {
         v.finite_vec3("position", self.position);
         v.non_negative("rate", self.rate);
-        v.each("bursts", &self.bursts, |v, b| v.non_negative("time", b.time));
+        v.each("bursts", &self.bursts, |v, b| {
+            v.non_negative("time", b.time)
+        });
         v.field("shape", |v| self.shape.validate(v));
         v.direction("direction", self.direction);
         v.in_range("spread", self.spread.into(), 0.0, std::f64::consts::PI);
         self.speed
             .validate(v, "speed", |v, lo| v.non_negative("speed", lo));
-        self.mass.validate(v, "mass", |v, lo| v.positive("mass", lo));
+        self.mass
+            .validate(v, "mass", |v, lo| v.positive("mass", lo));
         self.lifetime
             .validate(v, "lifetime", |v, lo| v.positive("lifetime", lo));
     }
@@ -333,7 +339,14 @@ pub fn emit_particles(
         slot.stats.refused += due - n;
         for _ in 0..n {
             let (x, v, m, life) = emitter.settings.sample_particle(&mut state.rng);
-            batch.push(ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life));
+            batch.push(ParticleBundle::new(
+                ids.allocate(),
+                emitter.effect,
+                x,
+                v,
+                m,
+                life,
+            ));
         }
         state.emitted += n;
         slot.stats.spawned += n;

@@ -43,8 +43,7 @@ impl Shape {
             Shape::Point => {}
             Shape::Sphere { radius } => v.positive("radius", radius.into()),
             Shape::Box { half_extents } => {
-                if v.finite_vec3("half_extents", half_extents) && half_extents.min_element() < 0.0
-                {
+                if v.finite_vec3("half_extents", half_extents) && half_extents.min_element() < 0.0 {
                     v.fail("half_extents", "half_extents must be >= 0 on every axis");
                 }
             }

@@ -56,12 +56,18 @@ impl PerlinSettings {
         if !(1..=MAX_OCTAVES).contains(&self.octaves) {
             v.fail(
                 "octaves",
-                format!("octaves must lie in 1..={MAX_OCTAVES} (got {})", self.octaves),
+                format!(
+                    "octaves must lie in 1..={MAX_OCTAVES} (got {})",
+                    self.octaves
+                ),
             );
         }
         v.positive("lacunarity", self.lacunarity.into());
         if v.finite("gain", self.gain.into()) && !(self.gain > 0.0 && self.gain <= 1.0) {
-            v.fail("gain", format!("gain must lie in (0, 1] (got {})", self.gain));
+            v.fail(
+                "gain",
+                format!("gain must lie in (0, 1] (got {})", self.gain),
+            );
         }
     }
 }
