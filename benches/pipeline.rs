@@ -1,1 +1,35 @@
-fn main() {}
+//! Criterion benches of the fountain's per-particle pipeline (no emission): Mote's ECS stages
+//! beside the fused struct-of-arrays loop doing the same math, on one thread and on the compute
+//! pool. `cargo bench --bench pipeline`; `mote bench` runs the same scenes at 100k and 1M.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use mote_bench::{Baseline, Scenario, build_simulation};
+use std::time::Duration;
+
+const PARTICLES: usize = 100_000;
+
+fn pipeline(c: &mut Criterion) {
+    let pool = mote::parallel::init_compute_pool();
+    for scenario in Scenario::ALL {
+        let mut group = c.benchmark_group(scenario.name());
+        group
+            .sample_size(10)
+            .measurement_time(Duration::from_secs(3))
+            .throughput(Throughput::Elements(PARTICLES as u64));
+        for parallel in [false, true] {
+            let threads = if parallel { pool } else { 1 };
+            let mut sim = build_simulation(scenario, PARTICLES, parallel);
+            group.bench_function(BenchmarkId::new("mote", format!("{threads}t")), |b| {
+                b.iter(|| sim.step());
+            });
+            let mut base = Baseline::new(scenario, PARTICLES);
+            group.bench_function(BenchmarkId::new("fused_soa", format!("{threads}t")), |b| {
+                b.iter(|| base.step(parallel));
+            });
+        }
+        group.finish();
+    }
+}
+
+criterion_group!(benches, pipeline);
+criterion_main!(benches);

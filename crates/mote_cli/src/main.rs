@@ -52,6 +52,9 @@ enum Command {
         /// Timed steps per measurement (after 2 warm-up steps).
         #[arg(long, default_value_t = 10)]
         steps: usize,
+        /// Only this scene (`fountain`, `fountain_noiseless`). Default: every scene.
+        #[arg(long)]
+        scenario: Option<String>,
     },
 }
 
@@ -69,7 +72,8 @@ fn main() -> ExitCode {
             json,
             particles,
             steps,
-        } => bench(json, particles, steps),
+            scenario,
+        } => bench(json, particles, steps, scenario.as_deref()),
     }
 }
 
@@ -232,7 +236,19 @@ fn validate(presets: &[PathBuf]) -> ExitCode {
     }
 }
 
-fn bench(json: bool, particles: Vec<usize>, steps: usize) -> ExitCode {
+fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) -> ExitCode {
+    let scenarios: Vec<Scenario> = Scenario::ALL
+        .into_iter()
+        .filter(|s| only.is_none_or(|name| s.name() == name))
+        .collect();
+    if scenarios.is_empty() {
+        eprintln!(
+            "error: unknown scenario {:?} (known: {})",
+            only.unwrap_or_default(),
+            Scenario::ALL.map(Scenario::name).join(", ")
+        );
+        return ExitCode::from(2);
+    }
     let counts = if particles.is_empty() {
         vec![100_000, 1_000_000]
     } else {
@@ -245,7 +261,7 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize) -> ExitCode {
             "scenario", "particles", "threads", "mote ns/p/s", "fused ns/p/s", "ratio"
         );
     }
-    for scenario in Scenario::ALL {
+    for scenario in scenarios {
         for &n in &counts {
             for parallel in [false, true] {
                 let r: BenchRecord = mote_bench::measure(scenario, n.max(1), parallel, steps);

@@ -76,8 +76,21 @@ impl CompiledColliders {
     /// Numerical implementation 1 for one particle over a step of `dt` (s) from `x0`; updates
     /// the candidate position `x` and the stored velocity `v`. Returns whether any collider
     /// responded.
+    ///
+    /// `velocity_is_average`: the integrator's stored velocity is the step's average velocity
+    /// (`x(t + dt) = x(t) + dt v(t + dt)`, as in symplectic Euler, velocity first). Then the
+    /// stored velocity becomes the responded average exactly, rather than receiving the
+    /// change `v' - v` computed from rounded positions (so a particle stopped by static
+    /// friction reads exactly zero velocity). Otherwise it receives that change.
     #[inline]
-    pub fn resolve(&self, x0: Vec3, x: &mut Vec3, v: &mut Vec3, dt: f32) -> bool {
+    pub fn resolve(
+        &self,
+        x0: Vec3,
+        x: &mut Vec3,
+        v: &mut Vec3,
+        dt: f32,
+        velocity_is_average: bool,
+    ) -> bool {
         let mut hit = false;
         for plane in &self.planes {
             let phi = plane.signed_distance(*x);
@@ -88,7 +101,11 @@ impl CompiledColliders {
             let n = plane.normal;
             let avg = (*x - x0) / dt;
             let after = collision_response(avg, n, &plane.material);
-            *v += after - avg;
+            if velocity_is_average {
+                *v = after;
+            } else {
+                *v += after - avg;
+            }
             *x = x0 + dt * after;
             let phi = plane.signed_distance(*x);
             if phi < 0.0 {
@@ -119,7 +136,8 @@ pub fn collide_particles(
             return;
         }
         let (mut nx, mut nv) = (x.0, v.0);
-        if p.colliders.resolve(x0.0, &mut nx, &mut nv, dt) {
+        let average = p.integrator.velocity_is_average();
+        if p.colliders.resolve(x0.0, &mut nx, &mut nv, dt, average) {
             x.0 = nx;
             v.0 = nv;
         }

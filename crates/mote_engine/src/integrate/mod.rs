@@ -33,6 +33,16 @@ pub enum Integrator {
 impl Integrator {
     /// Every integrator.
     pub const ALL: [Integrator; 2] = [Integrator::SymplecticEuler, Integrator::ForwardEuler];
+
+    /// Whether the velocity the method stores after a step is the step's average velocity
+    /// `(x(t + dt) - x(t)) / dt` (the collide stage then responds on it directly).
+    #[must_use]
+    pub fn velocity_is_average(self) -> bool {
+        match self {
+            Integrator::SymplecticEuler => true,
+            Integrator::ForwardEuler => false,
+        }
+    }
 }
 
 /// Integrate stage, built-in part. Reads force and mass; writes position, previous position and
