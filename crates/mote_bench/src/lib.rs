@@ -204,9 +204,13 @@ fn fused_step(
             }
             mote_engine::Integrator::ForwardEuler => integrate::forward_euler(x, v, f / m, dt),
         };
-        params
-            .colliders
-            .resolve(x, &mut nx, &mut nv, dt, params.integrator.velocity_is_average());
+        params.colliders.resolve(
+            x,
+            &mut nx,
+            &mut nv,
+            dt,
+            params.integrator.velocity_is_average(),
+        );
         previous[i] = x;
         position[i] = nx;
         velocity[i] = nv;

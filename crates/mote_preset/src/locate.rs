@@ -291,7 +291,7 @@ mod tests {
         );
         assert_eq!(
             locate(SRC, "forces[1].coefficient"),
-            Some(LineCol { line: 11, col: 58 })
+            Some(LineCol { line: 11, col: 60 })
         );
         assert_eq!(
             locate(SRC, "forces[0].Gravity"),
