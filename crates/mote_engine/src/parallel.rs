@@ -2,9 +2,13 @@
 //!
 //! Stages run one after another (a single-threaded executor: the stages are chained, and the
 //! multi-threaded executor costs about 30 us a run). Inside a stage, the per-particle systems
-//! split their query over bevy's `ComputeTaskPool` with `par_iter_mut`. Every per-particle
-//! update reads and writes only its own particle, so results do not depend on the number of
-//! threads (checked by the determinism test).
+//! walk their query table by table as contiguous component slices ([`for_each_table`]), cut
+//! into one piece per thread of bevy's `ComputeTaskPool` when [`Parallelism::parallel`] is set
+//! ([`par_for_slices`]); each piece is a plain loop over arrays, like a struct-of-arrays
+//! kernel. Writing through a slice marks
+//! every entry of it changed (bevy's change detection stays correct). Every per-particle update
+//! reads and writes only its own particle, so results do not depend on the number of threads
+//! (checked by the determinism test).
 
 use bevy_ecs::prelude::*;
 use bevy_tasks::{ComputeTaskPool, TaskPoolBuilder};
@@ -35,18 +39,100 @@ pub fn init_compute_pool() -> usize {
     .thread_num()
 }
 
-/// Runs a per-particle closure over a query, in parallel or not as [`Parallelism`] says.
-///
-/// `for_each_particle!(query, parallelism, |item| body)`.
-#[macro_export]
-#[doc(hidden)]
-macro_rules! __for_each_particle {
-    ($q:expr, $par:expr, |$item:pat_param| $body:expr) => {
-        if $par.parallel {
-            $q.par_iter_mut().for_each(|$item| $body)
-        } else {
-            $q.iter_mut().for_each(|$item| $body)
+/// Slices (or tuples of slices of equal length) that can be cut in two: what
+/// [`par_for_slices`] splits across threads.
+pub trait SplitSlices: Sized + Send {
+    /// Common length.
+    fn len(&self) -> usize;
+    /// Whether empty.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Splits every slice at `mid`.
+    fn split_at(self, mid: usize) -> (Self, Self);
+}
+
+impl<T: Send> SplitSlices for &mut [T] {
+    fn len(&self) -> usize {
+        <[T]>::len(self)
+    }
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        self.split_at_mut(mid)
+    }
+}
+
+impl<T: Sync> SplitSlices for &[T] {
+    fn len(&self) -> usize {
+        <[T]>::len(self)
+    }
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        <[T]>::split_at(self, mid)
+    }
+}
+
+macro_rules! impl_split_tuple {
+    ($($name:ident $idx:tt),+) => {
+        impl<$($name: SplitSlices),+> SplitSlices for ($($name,)+) {
+            fn len(&self) -> usize {
+                self.0.len()
+            }
+            #[allow(non_snake_case)]
+            fn split_at(self, mid: usize) -> (Self, Self) {
+                $(let $name = self.$idx.split_at(mid);)+
+                (($($name.0,)+), ($($name.1,)+))
+            }
         }
     };
 }
-pub use __for_each_particle as for_each_particle;
+impl_split_tuple!(A 0, B 1);
+impl_split_tuple!(A 0, B 1, C 2);
+impl_split_tuple!(A 0, B 1, C 2, D 3);
+impl_split_tuple!(A 0, B 1, C 2, D 3, E 4);
+impl_split_tuple!(A 0, B 1, C 2, D 3, E 4, F 5);
+
+/// Fewest particles worth a task of their own.
+pub const MIN_PARTICLES_PER_TASK: usize = 4096;
+
+/// Runs `f` over `data` (equal-length slices of one table's components), cut into one piece
+/// per compute-pool thread when `parallel` and the table is large enough; otherwise on this
+/// thread. Each piece is a plain loop over arrays.
+pub fn par_for_slices<S: SplitSlices>(parallel: bool, data: S, f: impl Fn(S) + Send + Sync) {
+    let threads = if parallel {
+        ComputeTaskPool::get().thread_num()
+    } else {
+        1
+    };
+    let len = data.len();
+    if threads <= 1 || len < 2 * MIN_PARTICLES_PER_TASK {
+        f(data);
+        return;
+    }
+    let pieces = threads.min(len / MIN_PARTICLES_PER_TASK);
+    let chunk = len.div_ceil(pieces);
+    let f = &f;
+    ComputeTaskPool::get().scope(|scope| {
+        let mut rest = data;
+        while rest.len() > chunk {
+            let (head, tail) = rest.split_at(chunk);
+            scope.spawn(async move { f(head) });
+            rest = tail;
+        }
+        f(rest);
+    });
+}
+
+/// Runs a closure over each table of a dense particle query as contiguous component slices:
+/// `for_each_table!(query, |(forces, velocities, ...)| body)`. Mote's particle components
+/// are table-stored, so its queries are always dense. (Mote splits each table over threads
+/// itself with [`par_for_slices`]: bevy 0.20.1's `contiguous_par_iter_mut` trips a debug
+/// assertion when it splits a table.)
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __for_each_table {
+    ($q:expr, |$item:pat_param| $body:expr) => {
+        $q.contiguous_iter_mut()
+            .expect("particle components are table-stored, so particle queries are dense")
+            .for_each(|$item| $body)
+    };
+}
+pub use __for_each_table as for_each_table;

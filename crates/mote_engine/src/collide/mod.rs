@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
-use crate::parallel::{Parallelism, for_each_particle};
+use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::simulation::SimClock;
 use crate::validate::Validator;
 
@@ -128,18 +128,23 @@ pub fn collide_particles(
     if dt <= 0.0 {
         return;
     }
-    for_each_particle!(q, par, |(mut x, x0, mut v, effect)| {
-        let Some(p) = table.params(*effect) else {
-            return;
-        };
-        if p.colliders.is_empty() {
-            return;
-        }
-        let (mut nx, mut nv) = (x.0, v.0);
-        let average = p.integrator.velocity_is_average();
-        if p.colliders.resolve(x0.0, &mut nx, &mut nv, dt, average) {
-            x.0 = nx;
-            v.0 = nv;
-        }
+    if table
+        .iter()
+        .all(|(_, slot)| slot.params.colliders.is_empty())
+    {
+        return;
+    }
+    for_each_table!(q, |(mut xs, x0s, mut vs, effects)| {
+        let data = (&mut *xs, x0s, &mut *vs, effects);
+        par_for_slices(par.parallel, data, |(xs, x0s, vs, effects)| {
+            let mut lookup = table.lookup();
+            for (((x, x0), v), e) in xs.iter_mut().zip(x0s).zip(vs.iter_mut()).zip(effects) {
+                let Some(p) = lookup.params(*e) else {
+                    continue;
+                };
+                let average = p.integrator.velocity_is_average();
+                p.colliders.resolve(x0.0, &mut x.0, &mut v.0, dt, average);
+            }
+        });
     });
 }

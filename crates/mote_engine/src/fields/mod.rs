@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::components::{EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
-use crate::parallel::{Parallelism, for_each_particle};
+use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
 /// One term of a velocity field.
@@ -156,11 +156,32 @@ pub fn apply_velocity_fields(
     par: Res<Parallelism>,
 ) {
     let table = &*table;
-    for_each_particle!(q, par, |(mut f, x, v, effect)| {
-        if let Some(p) = table.params(*effect)
-            && !p.fields.fields.is_empty()
-        {
-            f.0 += p.fields.force(x.0, v.0);
-        }
+    if table
+        .iter()
+        .all(|(_, slot)| slot.params.fields.fields.is_empty())
+    {
+        return;
+    }
+    for_each_table!(q, |(mut forces, positions, velocities, effects)| {
+        let data = (&mut *forces, positions, velocities, effects);
+        par_for_slices(
+            par.parallel,
+            data,
+            |(forces, positions, velocities, effects)| {
+                let mut lookup = table.lookup();
+                let items = forces
+                    .iter_mut()
+                    .zip(positions)
+                    .zip(velocities)
+                    .zip(effects);
+                for (((f, x), v), e) in items {
+                    if let Some(p) = lookup.params(*e)
+                        && !p.fields.fields.is_empty()
+                    {
+                        f.0 += p.fields.force(x.0, v.0);
+                    }
+                }
+            },
+        );
     });
 }

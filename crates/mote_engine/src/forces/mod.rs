@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{EffectId, Force, Mass, Velocity};
 use crate::effect::EffectTable;
-use crate::parallel::{Parallelism, for_each_particle};
+use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
 /// One force of an effect, as written in presets.
@@ -102,7 +102,11 @@ impl LinearForces {
 
 /// Clear-forces stage: `F = 0` for every particle.
 pub fn clear_forces(mut q: Query<&mut Force>, par: Res<Parallelism>) {
-    for_each_particle!(q, par, |mut f| f.0 = Vec3::ZERO);
+    for_each_table!(q, |mut forces| {
+        par_for_slices(par.parallel, &mut *forces, |forces| {
+            forces.fill(Force(Vec3::ZERO));
+        });
+    });
 }
 
 /// Accumulate-forces stage, built-in part: adds each effect's [`LinearForces`] (gravity and
@@ -113,9 +117,19 @@ pub fn accumulate_linear_forces(
     par: Res<Parallelism>,
 ) {
     let table = &*table;
-    for_each_particle!(q, par, |(mut f, v, m, effect)| {
-        if let Some(p) = table.params(*effect) {
-            f.0 += p.forces.eval(v.0, m.0);
-        }
+    for_each_table!(q, |(mut forces, velocities, masses, effects)| {
+        let data = (&mut *forces, velocities, masses, effects);
+        par_for_slices(
+            par.parallel,
+            data,
+            |(forces, velocities, masses, effects)| {
+                let mut lookup = table.lookup();
+                for (((f, v), m), e) in forces.iter_mut().zip(velocities).zip(masses).zip(effects) {
+                    if let Some(p) = lookup.params(*e) {
+                        f.0 += p.forces.eval(v.0, m.0);
+                    }
+                }
+            },
+        );
     });
 }

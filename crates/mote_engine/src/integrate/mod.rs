@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{EffectId, Force, Mass, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
-use crate::parallel::{Parallelism, for_each_particle};
+use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::simulation::SimClock;
 
 /// Time integrator of an effect.
@@ -62,17 +62,24 @@ pub fn integrate_particles(
 ) {
     let table = &*table;
     let dt = clock.dt as f32;
-    for_each_particle!(q, par, |(mut x, mut prev, mut v, f, m, effect)| {
-        let Some(p) = table.params(*effect) else {
-            return;
-        };
-        prev.0 = x.0;
-        let a = f.0 / m.0;
-        let (nx, nv) = match p.integrator {
-            Integrator::SymplecticEuler => symplectic_euler(x.0, v.0, a, dt),
-            Integrator::ForwardEuler => forward_euler(x.0, v.0, a, dt),
-        };
-        x.0 = nx;
-        v.0 = nv;
+    for_each_table!(q, |(mut xs, mut prevs, mut vs, fs, ms, effects)| {
+        let data = (&mut *xs, &mut *prevs, &mut *vs, fs, ms, effects);
+        par_for_slices(par.parallel, data, |(xs, prevs, vs, fs, ms, effects)| {
+            let mut lookup = table.lookup();
+            let items = xs.iter_mut().zip(prevs.iter_mut()).zip(vs.iter_mut());
+            for ((((x, prev), v), (f, m)), e) in items.zip(fs.iter().zip(ms)).zip(effects) {
+                let Some(p) = lookup.params(*e) else {
+                    continue;
+                };
+                prev.0 = x.0;
+                let a = f.0 / m.0;
+                let (nx, nv) = match p.integrator {
+                    Integrator::SymplecticEuler => symplectic_euler(x.0, v.0, a, dt),
+                    Integrator::ForwardEuler => forward_euler(x.0, v.0, a, dt),
+                };
+                x.0 = nx;
+                v.0 = nv;
+            }
+        });
     });
 }

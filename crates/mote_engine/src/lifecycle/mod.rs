@@ -13,9 +13,11 @@
 //! by a hot reload), the oldest (lowest [`ParticleId`]) are culled.
 
 use bevy_ecs::prelude::*;
+use bevy_utils::Parallel;
 
 use crate::components::{Age, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity};
 use crate::effect::EffectTable;
+use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::simulation::SimClock;
 
 /// Particles removed because their effect was gone.
@@ -29,90 +31,161 @@ pub fn state_is_valid(x: &Position, v: &Velocity, f: &Force, m: &Mass) -> bool {
     x.0.is_finite() && v.0.is_finite() && f.0.is_finite() && m.0.is_finite() && m.0 > 0.0
 }
 
-/// Lifecycle stage, built-in part.
-#[allow(clippy::type_complexity)]
+/// Why a particle leaves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Fate {
+    Orphan,
+    Invalid,
+    Expired,
+}
+
+/// Per-thread findings of the lifecycle pass.
+#[derive(Default)]
+pub struct LifecycleScratch {
+    doomed: Vec<(Entity, EffectId, Fate)>,
+    alive: Vec<u32>,
+    /// Last effect seen live in this pass (particles of one effect sit together).
+    live: Option<EffectId>,
+}
+
+impl LifecycleScratch {
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn visit(
+        &mut self,
+        table: &EffectTable,
+        dt: f32,
+        entity: Entity,
+        effect: EffectId,
+        age: &mut Age,
+        life: &Lifetime,
+        valid: bool,
+    ) {
+        if self.live != Some(effect) {
+            if !table.is_live(effect) {
+                self.doomed.push((entity, effect, Fate::Orphan));
+                return;
+            }
+            self.live = Some(effect);
+        }
+        age.0 += dt;
+        if !valid {
+            self.doomed.push((entity, effect, Fate::Invalid));
+        } else if age.0 >= life.0 {
+            self.doomed.push((entity, effect, Fate::Expired));
+        } else {
+            let i = effect.index();
+            if self.alive.len() <= i {
+                self.alive.resize(table.id_bound().max(i + 1), 0);
+            }
+            self.alive[i] += 1;
+        }
+    }
+}
+
+/// The lifecycle pass's query.
+type LifeQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static EffectId,
+        &'static mut Age,
+        &'static Lifetime,
+        &'static Position,
+        &'static Velocity,
+        &'static Force,
+        &'static Mass,
+    ),
+>;
+
+/// Lifecycle stage, built-in part. One pass (split over the compute pool) ages every particle
+/// and finds those to remove; then counters are updated, effects over capacity are culled
+/// oldest first, and the removals are queued.
+#[allow(clippy::too_many_arguments)]
 pub fn lifecycle(
     mut commands: Commands,
-    mut q: Query<(
-        Entity,
-        &ParticleId,
-        &EffectId,
-        &mut Age,
-        &Lifetime,
-        &Position,
-        &Velocity,
-        &Force,
-        &Mass,
-    )>,
+    mut q: LifeQuery,
+    ids: Query<(Entity, &ParticleId, &EffectId)>,
     mut table: ResMut<EffectTable>,
     mut orphans: ResMut<OrphanCount>,
     clock: Res<SimClock>,
+    par: Res<Parallelism>,
+    mut scratch: Local<Parallel<LifecycleScratch>>,
 ) {
     let dt = clock.dt as f32;
+    {
+        let table = &*table;
+        let scratch = &*scratch;
+        for_each_table!(q, |(entities, effects, mut ages, lives, xs, vs, fs, ms)| {
+            let data = (entities, effects, &mut *ages, lives, (xs, vs, fs, ms));
+            par_for_slices(
+                par.parallel,
+                data,
+                |(entities, effects, ages, lives, state)| {
+                    let mut s = scratch.borrow_local_mut();
+                    let (xs, vs, fs, ms) = state;
+                    let state = xs.iter().zip(vs).zip(fs.iter().zip(ms));
+                    let ids = entities.iter().zip(effects);
+                    for (((&e, &effect), (age, life)), ((x, v), (f, m))) in
+                        ids.zip(ages.iter_mut().zip(lives)).zip(state)
+                    {
+                        s.visit(table, dt, e, effect, age, life, state_is_valid(x, v, f, m));
+                    }
+                },
+            );
+        });
+    }
+
     let bound = table.id_bound();
     let mut alive = vec![0u32; bound];
-    let mut expired = vec![0u64; bound];
-    let mut invalid = vec![0u64; bound];
-    let mut over: Vec<bool> = vec![false; bound];
     let mut doomed = Vec::new();
-    for (entity, _, &effect, mut age, life, x, v, f, m) in &mut q {
-        let i = effect.index();
-        if !table.is_live(effect) {
-            orphans.0 += 1;
-            doomed.push(entity);
-            continue;
+    for s in scratch.iter_mut() {
+        for (i, &n) in s.alive.iter().enumerate().take(bound) {
+            alive[i] += n;
         }
-        age.0 += dt;
-        if !state_is_valid(x, v, f, m) {
-            invalid[i] += 1;
-            doomed.push(entity);
-        } else if age.0 >= life.0 {
-            expired[i] += 1;
-            doomed.push(entity);
-        } else {
-            alive[i] += 1;
+        s.alive.clear();
+        s.live = None;
+        doomed.append(&mut s.doomed);
+    }
+    // Removal order does not change any particle's state; sort so it is the same on every run.
+    doomed.sort_unstable_by_key(|&(e, ..)| e);
+
+    let mut over = vec![false; bound];
+    for (i, n) in alive.iter().enumerate() {
+        if let Some(slot) = table.slot_mut(EffectId(i as u32)) {
+            slot.stats.alive = *n;
+            over[i] = *n > slot.params.capacity;
         }
     }
-    for (i, slot_over) in over.iter_mut().enumerate() {
-        if let Some(slot) = table.slot_mut(EffectId(i as u32)) {
-            slot.stats.expired += expired[i];
-            slot.stats.invalid += invalid[i];
-            slot.stats.alive = alive[i];
-            *slot_over = alive[i] > slot.params.capacity;
+    for &(entity, effect, fate) in &doomed {
+        match (fate, table.slot_mut(effect)) {
+            (Fate::Orphan, _) | (_, None) => orphans.0 += 1,
+            (Fate::Invalid, Some(slot)) => slot.stats.invalid += 1,
+            (Fate::Expired, Some(slot)) => slot.stats.expired += 1,
         }
+        commands.entity(entity).despawn();
     }
     if over.iter().any(|&o| o) {
-        cull_to_capacity(&mut commands, &q, &mut table, &over, &doomed);
-    }
-    for entity in doomed {
-        commands.entity(entity).despawn();
+        cull_to_capacity(&mut commands, &ids, &mut table, &over, &doomed);
     }
 }
 
 /// Despawns the oldest surviving particles of each over-capacity effect.
-#[allow(clippy::type_complexity)]
 fn cull_to_capacity(
     commands: &mut Commands,
-    q: &Query<(
-        Entity,
-        &ParticleId,
-        &EffectId,
-        &mut Age,
-        &Lifetime,
-        &Position,
-        &Velocity,
-        &Force,
-        &Mass,
-    )>,
+    ids: &Query<(Entity, &ParticleId, &EffectId)>,
     table: &mut EffectTable,
     over: &[bool],
-    doomed: &[Entity],
+    doomed: &[(Entity, EffectId, Fate)],
 ) {
-    let doomed: std::collections::HashSet<Entity> = doomed.iter().copied().collect();
-    let mut survivors: Vec<(EffectId, ParticleId, Entity)> = q
+    let doomed: std::collections::HashSet<Entity> = doomed.iter().map(|d| d.0).collect();
+    let mut survivors: Vec<(EffectId, ParticleId, Entity)> = ids
         .iter()
-        .filter(|(e, _, effect, ..)| over[effect.index()] && !doomed.contains(e))
-        .map(|(e, id, effect, ..)| (*effect, *id, e))
+        .filter(|(e, _, effect)| {
+            over.get(effect.index()).copied().unwrap_or(false) && !doomed.contains(e)
+        })
+        .map(|(e, id, effect)| (*effect, *id, e))
         .collect();
     survivors.sort_unstable_by_key(|&(effect, id, _)| (effect, std::cmp::Reverse(id)));
     let mut kept = vec![0u32; over.len()];
