@@ -199,3 +199,28 @@ fn syntax_and_type_errors_carry_line_and_column() {
     let err = parse_preset("[1, 2", "bad.ron").unwrap_err();
     assert!(err.to_string().starts_with("bad.ron:1:"), "{err}");
 }
+
+#[test]
+fn an_unstable_drag_step_is_an_error_and_a_non_monotone_one_a_warning() {
+    // Fountain: smallest mass 0.01 kg, drag 0.001 + wind 0.002 kg/s: D/m = 0.3 1/s.
+    // dt D/m >= 2 (dt >= 6.67 s) diverges: an error at `dt` with the largest stable dt.
+    let (src, line, col) = broken("dt: 0.016666668", "dt: 7.0", "7.0");
+    let err = parse_preset(&src, "bad.ron").unwrap_err();
+    let d = &err.diagnostics()[0];
+    assert_eq!((d.path.as_str(), d.at.line, d.at.col), ("dt", line, col));
+    assert!(
+        d.message.contains("unstable") && d.message.contains("6.66666"),
+        "{err}"
+    );
+    // 1 <= dt D/m < 2 (dt = 5 s: 1.5): valid, with a warning naming the monotone limit 3.33 s.
+    // (The masses are f32: 0.01 kg is 0.00999999978, so the limits print as 6.666666...)
+    let (src, line, _) = broken("dt: 0.016666668", "dt: 5.0", "5.0");
+    let settings = parse_preset(&src, "slow.ron").unwrap();
+    let advice = mote::preset::advisories(&settings, &src, "slow.ron");
+    assert_eq!(advice.len(), 1);
+    assert_eq!(advice[0].at.line, line);
+    assert!(advice[0].message.contains("3.33333"), "{}", advice[0]);
+    // The shipped fountain: dt D/m = 0.005, no advice.
+    let settings = parse_preset(FOUNTAIN, "f.ron").unwrap();
+    assert!(mote::preset::advisories(&settings, FOUNTAIN, "f.ron").is_empty());
+}

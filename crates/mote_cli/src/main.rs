@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mote_bench::{BenchRecord, Scenario};
 use mote_engine::snapshot::particles_by_id;
 use mote_engine::{EffectSettings, Simulation, StepConfig};
-use mote_preset::{FOUNTAIN, FOUNTAIN_NAME, load_preset, parse_preset};
+use mote_preset::{FOUNTAIN, FOUNTAIN_NAME, advisories, load_preset, parse_preset};
 
 /// Mote: a particle engine on bevy_ecs.
 #[derive(Parser, Debug)]
@@ -222,7 +222,13 @@ fn validate(presets: &[PathBuf]) -> ExitCode {
     let mut all_ok = true;
     for path in presets {
         match load_preset(path) {
-            Ok(_) => println!("{}: ok", path.display()),
+            Ok(settings) => {
+                println!("{}: ok", path.display());
+                let src = std::fs::read_to_string(path).unwrap_or_default();
+                for advice in advisories(&settings, &src, &path.display().to_string()) {
+                    println!("{advice}");
+                }
+            }
             Err(e) => {
                 all_ok = false;
                 println!("{e}");

@@ -99,7 +99,64 @@ impl EffectSettings {
         v.each("forces", &self.forces, |v, f| f.validate(v));
         v.each("fields", &self.fields, |v, f| f.validate(v));
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
+        if let Some(rate) = self.drag_rate()
+            && self.dt.is_finite()
+            && rate * self.dt >= 2.0
+        {
+            v.fail(
+                "dt",
+                format!(
+                    "dt = {} s is unstable: the stiffest drag rate D/m is {rate:.4} 1/s and \
+                     explicit Euler needs dt D/m < 2 (largest stable dt {:.6} s)",
+                    self.dt,
+                    2.0 / rate
+                ),
+            );
+        }
         v.finish()
+    }
+
+    /// The largest drag rate `D/m` (1/s) any emitted particle can have: all drag coefficients
+    /// (forces and wind fields) over the smallest emitted mass. `None` without drag or
+    /// emitters, or when a value is not finite.
+    #[must_use]
+    pub fn drag_rate(&self) -> Option<f64> {
+        let d = f64::from(crate::forces::LinearForces::compile(&self.forces).drag)
+            + self
+                .fields
+                .iter()
+                .map(|f| match f.acts {
+                    crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
+                })
+                .sum::<f64>();
+        let m = self
+            .emitters
+            .iter()
+            .map(|e| f64::from(e.mass.min()))
+            .fold(f64::INFINITY, f64::min);
+        let rate = d / m;
+        (d > 0.0 && m > 0.0 && rate.is_finite()).then_some(rate)
+    }
+
+    /// Advice that does not make the settings invalid: a step where explicit drag decay is
+    /// not monotone (`1 <= dt D/m < 2`: the velocity overshoots and oscillates in sign).
+    #[must_use]
+    pub fn advisories(&self) -> Vec<crate::validate::Issue> {
+        let mut out = Vec::new();
+        if let Some(rate) = self.drag_rate() {
+            let d = rate * self.dt;
+            if (1.0..2.0).contains(&d) {
+                out.push(crate::validate::Issue {
+                    path: "dt".into(),
+                    message: format!(
+                        "dt D/m = {d:.3}: drag decay is not monotone (velocity flips sign each \
+                         step) for dt D/m > 1; largest monotone dt {:.6} s",
+                        1.0 / rate
+                    ),
+                });
+            }
+        }
+        out
     }
 }
 

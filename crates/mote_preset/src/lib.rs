@@ -172,6 +172,21 @@ fn skip_blanks(src: &str, at: LineCol) -> LineCol {
     }
 }
 
+/// Advice on valid settings (see [`EffectSettings::advisories`]), placed in the source.
+#[must_use]
+pub fn advisories(settings: &EffectSettings, src: &str, file: &str) -> Vec<Diagnostic> {
+    settings
+        .advisories()
+        .into_iter()
+        .map(|issue| Diagnostic {
+            file: file.to_owned(),
+            at: locate(src, &issue.path).unwrap_or(LineCol { line: 1, col: 1 }),
+            path: issue.path,
+            message: format!("warning: {}", issue.message),
+        })
+        .collect()
+}
+
 /// Reads, parses and validates a preset file.
 pub fn load_preset(path: impl AsRef<Path>) -> Result<EffectSettings, PresetError> {
     let path = path.as_ref();
