@@ -561,7 +561,7 @@ fn no_particle_sinks_below_the_ground_over_many_steps() {
 /// A ball dropped from 1 m (symplectic Euler, `dt = 1/1000` s, no friction) bounces with
 /// peaks `h_{k+1} = eps^2 h_k`, for eps in {0.5, 0.8, 1}, over three bounces.
 ///
-/// Tolerance `2 v_k dt`, `v_k = sqrt(2 g h_k)` the impact speed: implementation 1 bounces from
+/// Bound: the signed `[0, 1.125 v_k dt]` derived here, `v_k = sqrt(2 g h_k)` the impact speed: implementation 1 bounces from
 /// the last position above the ground, `y_p` in `[0, v_k dt]`, and replays from there with
 /// `y' = y_p + eps v_k dt`. Symplectic Euler's discrete energy `v^2/2 + g y` drops by
 /// `g^2 dt^2 / 2` per step (`v_k dt / 2` in height over a fall of `v_k / (g dt)` steps, and
@@ -606,11 +606,13 @@ fn bouncing_ball_peaks_fall_by_eps_squared() {
         for w in peaks.windows(2) {
             let (hk, hk1) = (w[0], w[1]);
             let v_impact = (2.0 * g * hk).sqrt();
-            let tol = 2.0 * v_impact * dt;
+            // The signed bound derived above, with 5 g dt^2 for the O(g dt^2) terms.
+            let slack = 5.0 * g * dt * dt;
+            let (lo, hi) = (-slack, 1.125 * v_impact * dt + slack);
+            let err = hk1 - e2 * hk;
             assert!(
-                (hk1 - e2 * hk).abs() <= tol,
-                "eps={eps}: peak {hk1} after {hk}, want {} +- {tol} (peaks {peaks:?})",
-                e2 * hk
+                (lo..=hi).contains(&err),
+                "eps={eps}: peak {hk1} after {hk}: error {err} outside [{lo}, {hi}] (peaks {peaks:?})"
             );
         }
     }

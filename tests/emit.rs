@@ -89,6 +89,14 @@ fn bursts_add_their_count_in_the_step_containing_their_time() {
     assert_eq!(count_after(0.0, dt, 4, bursts.clone()), 12);
     // With a rate too: floor(20 * 1.0) + 12.
     assert_eq!(count_after(20.0, dt, 10, bursts), 32);
+    // A burst exactly on a step boundary: 0.3 s is the start of step 4 ([0.3, 0.4)), although
+    // the emitter clock 0.1 + 0.1 + 0.1 is 0.30000000000000004 in floating point.
+    let on_boundary = vec![Burst {
+        time: 0.3,
+        count: 4,
+    }];
+    assert_eq!(count_after(0.0, dt, 3, on_boundary.clone()), 0);
+    assert_eq!(count_after(0.0, dt, 4, on_boundary), 4);
 }
 
 /// Spawns a burst of `n` from one emitter and returns (offset from emitter, velocity, mass,

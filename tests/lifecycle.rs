@@ -51,6 +51,35 @@ fn despawn_exactly_when_age_reaches_lifetime() {
 }
 
 #[test]
+fn a_one_second_particle_lives_sixty_steps_at_60_hz() {
+    // 60 steps of 1/60 s make one second: the particle leaves on step 60, not 61 (an f32 sum
+    // of sixty 1/60 would fall short of 1.0).
+    let (mut sim, effect) = sim_with(EffectSettings::default(), 1.0 / 60.0);
+    for (i, life) in [1.0f32, 3.0].into_iter().enumerate() {
+        sim.world_mut().spawn(ParticleBundle::new(
+            ParticleId(i as u64),
+            effect,
+            Vec3::Y,
+            Vec3::ZERO,
+            1.0,
+            life,
+        ));
+    }
+    for step in 1..=180 {
+        sim.run_stage(MoteSystems::Lifecycle);
+        let n = particle_count(&mut sim);
+        let expected = if step < 60 {
+            2
+        } else if step < 180 {
+            1
+        } else {
+            0
+        };
+        assert_eq!(n, expected, "after step {step}");
+    }
+}
+
+#[test]
 fn capacity_is_never_exceeded() {
     let settings = EffectSettings {
         capacity: 100,
@@ -150,6 +179,16 @@ fn invalid_state_is_removed_and_counted_without_spreading() {
         ),
         spawn(&mut sim, effect, 102, Vec3::ZERO, Vec3::ZERO, -1.0),
         spawn(&mut sim, effect, 103, Vec3::ZERO, Vec3::ZERO, 0.0),
+        sim.world_mut()
+            .spawn(ParticleBundle::new(
+                ParticleId(104),
+                effect,
+                Vec3::ZERO,
+                Vec3::ZERO,
+                1.0,
+                f32::NAN,
+            ))
+            .id(),
     ];
     sim.step();
     for e in bad {
@@ -163,7 +202,7 @@ fn invalid_state_is_removed_and_counted_without_spreading() {
         let expected_y = i as f32 + dt * (dt * -9.81);
         assert!((x.y - expected_y).abs() < 1e-6, "{} vs {expected_y}", x.y);
     }
-    assert_eq!(sim.effect_stats(effect).unwrap().invalid, 4);
+    assert_eq!(sim.effect_stats(effect).unwrap().invalid, 5);
 }
 
 #[test]

@@ -127,6 +127,13 @@ fn each_invalid_value_names_its_path_reason_and_place() {
             "must be finite",
         ),
         (
+            "rate: 1500.0",
+            "rate: 1e25",
+            "1e25",
+            "emitters[0].rate",
+            "must be <=",
+        ),
+        (
             "coefficient: 0.001",
             "coefficient: -1.0",
             "-1.0",
@@ -176,9 +183,8 @@ fn unknown_field_is_a_parse_error_at_its_place() {
     };
     assert!(d.message.contains("colour"), "{}", d.message);
     assert_eq!(d.path, "emitters[0].colour");
-    assert_eq!(d.at.line, line);
-    // ron points at or just after the field name.
-    assert!(d.at.col >= col && d.at.col <= col + "colour".len(), "{err}");
+    // Reported at the field's name.
+    assert_eq!((d.at.line, d.at.col), (line, col), "{err}");
 }
 
 #[test]
@@ -187,8 +193,11 @@ fn syntax_and_type_errors_carry_line_and_column() {
     let (src, line, _) = broken("seed: 7,", "seed: 7", "seed");
     let err = parse_preset(&src, "bad.ron").unwrap_err();
     assert!(matches!(err, PresetError::Parse(_)), "{err}");
+    // ron notices the missing comma at the next field name, `dt`, on the following line.
     let d = &err.diagnostics()[0];
-    assert!(d.at.line == line || d.at.line == line + 1, "{err}");
+    let next = FOUNTAIN.lines().nth(line).unwrap();
+    let col = next.find("dt").unwrap() + 1;
+    assert_eq!((d.at.line, d.at.col), (line + 1, col), "{err}");
     // A string where a number belongs.
     let (src, line, col) = broken("capacity: 20000", "capacity: \"many\"", "\"many\"");
     let err = parse_preset(&src, "bad.ron").unwrap_err();
@@ -223,4 +232,27 @@ fn an_unstable_drag_step_is_an_error_and_a_non_monotone_one_a_warning() {
     // The shipped fountain: dt D/m = 0.005, no advice.
     let settings = parse_preset(FOUNTAIN, "f.ron").unwrap();
     assert!(mote::preset::advisories(&settings, FOUNTAIN, "f.ron").is_empty());
+}
+
+#[test]
+fn extreme_but_valid_values_run_without_panicking() {
+    // The largest noise seed (the noise crate adds octave indices to seeds), and a ground
+    // plane written with a huge normal (its f32 length would overflow).
+    let src = FOUNTAIN
+        .replace("seed: 3", "seed: 4294967295")
+        .replace("normal: (0.0, 1.0, 0.0)", "normal: (0.0, 1e30, 0.0)");
+    let settings = parse_preset(&src, "extreme.ron").unwrap();
+    let mut sim = Simulation::new(StepConfig {
+        dt: settings.dt,
+        max_steps_per_frame: 8,
+    })
+    .unwrap();
+    sim.spawn_effect(settings).unwrap();
+    for _ in 0..120 {
+        sim.step();
+    }
+    let recs = particles_by_id(sim.world_mut());
+    assert!(!recs.is_empty());
+    // The plane still holds: nobody below the ground.
+    assert!(recs.iter().all(|r| r.position.y >= -1e-5));
 }

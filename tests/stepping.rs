@@ -61,6 +61,20 @@ fn one_ten_second_frame_is_capped_and_reports_the_dropped_time() {
 }
 
 #[test]
+fn an_absurd_frame_time_reports_a_finite_drop() {
+    let dt = 1.0 / 60.0;
+    let (mut sim, _) = sim_with(falling(), dt);
+    let r = sim.advance(f64::MAX).unwrap();
+    assert_eq!(r.steps, 8);
+    assert!(
+        r.dropped.is_finite() && r.dropped > 1e300,
+        "dropped {}",
+        r.dropped
+    );
+    assert!((0.0..1.0).contains(&r.alpha));
+}
+
+#[test]
 fn zero_frame_time_changes_nothing() {
     let (mut sim, effect) = sim_with(falling(), 1.0 / 60.0);
     spawn(&mut sim, effect, 0, Vec3::new(0.0, 3.0, 0.0), Vec3::X, 1.0);

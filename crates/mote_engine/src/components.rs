@@ -44,12 +44,15 @@ impl Default for Mass {
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Force(pub Vec3);
 
-/// Time since the particle was emitted, in seconds (s). Advanced by the lifecycle stage.
+/// Time since the particle was emitted, in seconds (s). Advanced by the lifecycle stage. Kept in
+/// f64 so that a sum of many steps does not drift (in f32, sixty steps of 1/60 s add up to less
+/// than one second).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Age(pub f32);
+pub struct Age(pub f64);
 
 /// Lifetime in seconds (s): the lifecycle stage despawns the particle on the step at which
-/// `age >= lifetime`.
+/// `age >= lifetime` (with [`TIME_SLACK`](crate::emit::TIME_SLACK) for the round-off of the
+/// age's sum). A lifetime that is not > 0 (NaN included) is invalid state.
 #[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Lifetime(pub f32);
 

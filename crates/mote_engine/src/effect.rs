@@ -20,6 +20,10 @@ use crate::validate::{ValidationErrors, Validator};
 
 /// Default fixed step of an effect (s): 1/60.
 pub const DEFAULT_DT: f64 = 1.0 / 60.0;
+/// Smallest fixed step accepted (s).
+pub const MIN_DT: f64 = 1e-6;
+/// Largest fixed step accepted (s).
+pub const MAX_DT: f64 = 10.0;
 /// Default capacity of an effect (particles).
 pub const DEFAULT_CAPACITY: u32 = 100_000;
 
@@ -33,8 +37,10 @@ pub struct EffectSettings {
     /// Seed of the effect's random streams (emitters). Default 0.
     #[serde(default)]
     pub seed: u64,
-    /// Fixed time step the effect is authored for (s), > 0. `mote run` steps with it.
-    /// Default 1/60.
+    /// Fixed time step the effect is authored for (s), in [1e-6, 10]. `mote run` and
+    /// [`Simulation`](crate::Simulation)s built for one preset step with it. In a world with
+    /// several effects every effect steps at the [`Simulation`](crate::Simulation)'s `dt`:
+    /// validate an effect against the dt it will really run at. Default 1/60.
     #[serde(default = "default_dt")]
     pub dt: f64,
     /// How long `mote run` simulates it (s), > 0. Default 10.
@@ -94,6 +100,12 @@ impl EffectSettings {
     pub fn validate(&self) -> Result<(), ValidationErrors> {
         let mut v = Validator::new();
         v.positive("dt", self.dt);
+        if self.dt > 0.0 && self.dt.is_finite() && !(MIN_DT..=MAX_DT).contains(&self.dt) {
+            v.fail(
+                "dt",
+                format!("dt must lie in [{MIN_DT}, {MAX_DT}] s (got {})", self.dt),
+            );
+        }
         v.positive("duration", self.duration);
         v.each("emitters", &self.emitters, |v, e| e.validate(v));
         v.each("forces", &self.forces, |v, f| f.validate(v));

@@ -220,10 +220,16 @@ impl Simulation {
         let due = (self.accumulator / dt + 1e-9).floor();
         let max = f64::from(self.config.max_steps_per_frame);
         let steps = due.min(max);
-        let dropped = (due - steps) * dt;
-        self.accumulator -= due * dt;
+        let before = self.accumulator;
+        self.accumulator = if due > max {
+            // The fractional step carries over (exact for any size, unlike `due * dt`).
+            before % dt
+        } else {
+            before - due * dt
+        };
         // Round-off may leave the remainder a hair outside [0, dt).
         self.accumulator = self.accumulator.clamp(0.0, dt * (1.0 - f64::EPSILON));
+        let dropped = (before - steps * dt - self.accumulator).max(0.0);
         for _ in 0..steps as u32 {
             self.step();
         }

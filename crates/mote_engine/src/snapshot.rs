@@ -5,7 +5,9 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::hash::Hasher;
 
-use crate::components::{Age, EffectId, Mass, ParticleId, Position, Velocity};
+use crate::components::{
+    Age, EffectId, Lifetime, Mass, ParticleId, Position, PreviousPosition, Velocity,
+};
 
 /// One particle's state.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -21,44 +23,56 @@ pub struct ParticleRecord {
     /// Mass (kg).
     pub mass: f32,
     /// Age (s).
-    pub age: f32,
+    pub age: f64,
+    /// Lifetime (s).
+    pub lifetime: f32,
+    /// Position at the start of the last step (m).
+    pub previous: Vec3,
 }
 
 /// Every particle's state, sorted by id.
 pub fn particles_by_id(world: &mut World) -> Vec<ParticleRecord> {
-    let mut q = world.query::<(&ParticleId, &EffectId, &Position, &Velocity, &Mass, &Age)>();
+    let mut q = world.query::<(
+        &ParticleId,
+        &EffectId,
+        &Position,
+        &Velocity,
+        &Mass,
+        &Age,
+        &Lifetime,
+        &PreviousPosition,
+    )>();
     let mut out: Vec<ParticleRecord> = q
         .iter(world)
-        .map(|(id, e, x, v, m, a)| ParticleRecord {
+        .map(|(id, e, x, v, m, a, l, p)| ParticleRecord {
             id: id.0,
             effect: e.0,
             position: x.0,
             velocity: v.0,
             mass: m.0,
             age: a.0,
+            lifetime: l.0,
+            previous: p.0,
         })
         .collect();
     out.sort_unstable_by_key(|r| r.id);
     out
 }
 
-/// A 64-bit FNV-1a hash of every particle's exact bits (id, effect, position, velocity,
-/// mass, age) in id order: equal hashes mean bit-identical states.
+/// A 64-bit FNV-1a hash of every particle's exact bits (id, effect, position, velocity, mass,
+/// age, lifetime, previous position) in id order: equal hashes mean bit-identical states.
 pub fn state_hash(world: &mut World) -> u64 {
     let mut h = fnv::FnvHasher::default();
     for r in particles_by_id(world) {
         h.write_u64(r.id);
         h.write_u32(r.effect);
-        for c in r
-            .position
-            .to_array()
-            .into_iter()
-            .chain(r.velocity.to_array())
-        {
+        let vectors = [r.position, r.velocity, r.previous];
+        for c in vectors.iter().flat_map(|v| v.to_array()) {
             h.write_u32(c.to_bits());
         }
         h.write_u32(r.mass.to_bits());
-        h.write_u32(r.age.to_bits());
+        h.write_u64(r.age.to_bits());
+        h.write_u32(r.lifetime.to_bits());
     }
     h.finish()
 }

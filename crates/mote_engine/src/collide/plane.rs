@@ -61,10 +61,12 @@ impl Plane {
     /// the same set of points).
     #[must_use]
     pub fn new(s: &PlaneSettings) -> Self {
-        let len = s.normal.length();
+        // In f64: the length of a huge f32 normal would overflow f32.
+        let n = s.normal.as_dvec3();
+        let len = n.length();
         Self {
-            normal: s.normal / len,
-            offset: s.offset / len,
+            normal: (n / len).as_vec3(),
+            offset: (f64::from(s.offset) / len) as f32,
             material: s.material,
         }
     }

@@ -2,10 +2,12 @@
 //!
 //! - **Rate** `r` (particles/s) with fractional accumulation: each step adds `r dt` to an
 //!   accumulator and spawns its whole part, so after `T` seconds exactly `floor(r T)`
-//!   particles have been emitted (a relative slack of 1e-9 absorbs the round-off of summing
-//!   `dt`).
+//!   particles have been emitted (an absolute slack of [`TIME_SLACK`] particles absorbs the
+//!   round-off of summing `dt`).
 //! - **Bursts** of `count` particles at emitter time `time` (s): a burst fires in the step
-//!   whose interval `[t, t + dt)` contains its time.
+//!   whose interval `[t, t + dt)` contains its time, the interval ends shifted down by
+//!   [`TIME_SLACK`] seconds so that a burst at `0.3` s with `dt = 0.1` fires in the fourth step
+//!   although `0.1 + 0.1 + 0.1 > 0.3` in floating point.
 //! - **Shapes** ([`Shape`]): point, sphere, box, cone; speed, mass and lifetime drawn
 //!   uniformly from their ranges.
 //! - A seeded, deterministic random generator per emitter (PCG-32 seeded from the effect seed
@@ -29,6 +31,14 @@ use crate::components::{EffectId, ParticleBundle, ParticleId};
 use crate::effect::{Effect, EffectTable};
 use crate::simulation::SimClock;
 use crate::validate::Validator;
+
+/// Slack for sums of time steps (s, or particles for the rate accumulator): values within it of
+/// a whole step count as reached, so round-off in `t = dt + dt + ...` never moves an event by a
+/// step.
+pub const TIME_SLACK: f64 = 1e-9;
+
+/// Most particles per second an emitter may ask for.
+pub const MAX_RATE: f64 = 1e9;
 
 /// A closed range `(min, max)` sampled uniformly. In RON: `(1.0, 2.0)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -148,6 +158,12 @@ impl EmitterSettings {
     pub fn validate(&self, v: &mut Validator) {
         v.finite_vec3("position", self.position);
         v.non_negative("rate", self.rate);
+        if self.rate > MAX_RATE {
+            v.fail(
+                "rate",
+                format!("rate must be <= {MAX_RATE} particles/s (got {})", self.rate),
+            );
+        }
         v.each("bursts", &self.bursts, |v, b| {
             v.non_negative("time", b.time)
         });
@@ -190,8 +206,9 @@ pub struct Emitter {
     pub settings: EmitterSettings,
 }
 
-/// Run-time state of an emitter: kept across hot reloads of its effect.
-#[derive(Component, Clone, Debug)]
+/// Run-time state of an emitter: kept across hot reloads of its effect; serialisable with the
+/// random stream's position, for snapshots.
+#[derive(Component, Clone, Debug, Serialize, Deserialize)]
 pub struct EmitterState {
     /// Emitter clock (s): time since the emitter started.
     pub elapsed: f64,
@@ -229,7 +246,7 @@ fn stream_seed(seed: u64, index: u32) -> u64 {
 }
 
 /// World-wide counter of particle ids, in emission order.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub struct ParticleIdAllocator {
     next: u64,
 }
@@ -322,12 +339,12 @@ pub fn emit_particles(
             .settings
             .bursts
             .iter()
-            .filter(|b| b.time >= start && b.time < end)
+            .filter(|b| b.time >= start - TIME_SLACK && b.time < end - TIME_SLACK)
             .map(|b| u64::from(b.count))
             .sum();
         state.accumulator += emitter.settings.rate * dt;
-        // 1e-9 absorbs the round-off of summing dt, so r*T that is an integer counts whole.
-        let whole = (state.accumulator + 1e-9).floor();
+        // The slack absorbs the round-off of summing dt, so an integer r T counts whole.
+        let whole = (state.accumulator + TIME_SLACK).floor();
         state.accumulator = (state.accumulator - whole).max(0.0);
         due += whole as u64;
         state.elapsed = end;

@@ -7,13 +7,15 @@ use serde::{Deserialize, Serialize};
 use crate::validate::Validator;
 
 /// Perlin noise as a velocity: three decorrelated fBm samples (one generator per component,
-/// seeds `seed`, `seed + 1000`, `seed + 2000`), each
+/// with seeds hashed from `seed` and the component, sampled at points shifted by a fixed
+/// non-lattice offset per component so the three are not all zero at the same points), each
 ///
 /// `n(x) = (sum_k gain^(k+1) perlin_k(frequency lacunarity^k x)) / sum_k gain^(k+1)`
 ///
 /// (the `noise` crate's `Fbm`, normalised so one octave is plain Perlin), scaled by
 /// `amplitude`: `u(x) = amplitude (n_0(x), n_1(x), n_2(x))`, each component in
-/// `[-amplitude, amplitude]`. Exactly zero at lattice points of the first octave.
+/// `[-amplitude, amplitude]`. Each component is exactly zero at the (shifted) lattice points of
+/// its first octave.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PerlinSettings {
@@ -72,10 +74,26 @@ impl PerlinSettings {
     }
 }
 
+/// Offsets (in noise-lattice units) at which the three components are sampled.
+const COMPONENT_OFFSETS: [[f64; 3]; 3] = [
+    [0.0, 0.0, 0.0],
+    [31.416, 47.853, 12.793],
+    [-18.291, 23.719, -41.137],
+];
+
+/// Seed of one component: a SplitMix-style hash of the user seed and the component, kept below
+/// `u32::MAX - 64` because the `noise` crate adds the octave index to it.
+fn component_seed(seed: u32, component: u32) -> u32 {
+    let mut z = (u64::from(seed) << 32 | u64::from(component)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    ((z ^ (z >> 29)) % (u64::from(u32::MAX) - 64)) as u32
+}
+
 /// Built generators of a [`PerlinSettings`].
 #[derive(Clone, Debug)]
 pub struct PerlinVector {
     amplitude: f64,
+    frequency: f64,
     components: [Fbm<Perlin>; 3],
 }
 
@@ -83,8 +101,8 @@ impl PerlinVector {
     /// Builds the three generators.
     #[must_use]
     pub fn new(s: &PerlinSettings) -> Self {
-        let make = |offset: u32| {
-            Fbm::<Perlin>::new(s.seed.wrapping_add(offset))
+        let make = |component: u32| {
+            Fbm::<Perlin>::new(component_seed(s.seed, component))
                 .set_octaves(s.octaves as usize)
                 .set_frequency(s.frequency.into())
                 .set_lacunarity(s.lacunarity.into())
@@ -92,7 +110,8 @@ impl PerlinVector {
         };
         Self {
             amplitude: s.amplitude.into(),
-            components: [make(0), make(1000), make(2000)],
+            frequency: s.frequency.into(),
+            components: [make(0), make(1), make(2)],
         }
     }
 
@@ -102,10 +121,12 @@ impl PerlinVector {
     pub fn sample(&self, x: Vec3) -> Vec3 {
         let p = [f64::from(x.x), f64::from(x.y), f64::from(x.z)];
         let a = self.amplitude;
-        Vec3::new(
-            (a * self.components[0].get(p)) as f32,
-            (a * self.components[1].get(p)) as f32,
-            (a * self.components[2].get(p)) as f32,
-        )
+        let sample = |k: usize| {
+            // The offset is in lattice units of the first octave.
+            let o = COMPONENT_OFFSETS[k].map(|c| c / self.frequency);
+            let q = [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
+            (a * self.components[k].get(q)) as f32
+        };
+        Vec3::new(sample(0), sample(1), sample(2))
     }
 }

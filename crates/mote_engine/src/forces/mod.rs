@@ -92,7 +92,8 @@ impl LinearForces {
         gravity_force(self.gravity, m) + self.drag_wind - self.drag * v
     }
 
-    /// `dF/dv = -D` (times the identity), in kg/s: what implicit velocity solves need.
+    /// `dF/dv = -D` (times the identity), in kg/s, of these forces alone (a wind field adds its
+    /// own `-D_f`): what implicit velocity solves need.
     #[must_use]
     #[inline]
     pub fn velocity_derivative(&self) -> f32 {

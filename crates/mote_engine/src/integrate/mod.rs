@@ -3,10 +3,15 @@
 //! The stage first saves `x(t)` in [`PreviousPosition`] (for the collide stage's average
 //! velocity and for render interpolation), then applies the effect's [`Integrator`].
 //!
-//! Methods that need forces at a state other than the current one (predictor steps, implicit
-//! solves) evaluate the effect's force kernels (pure functions of `x`, `v`, `m`, see
-//! [`LinearForces`](crate::forces::LinearForces)) at that state; the stage order does not
-//! change.
+//! Forces at other states. The two methods here evaluate forces once, at the current state, as
+//! the force stages left them in [`Force`]. The built-in forces are also pure functions of the
+//! particle's state ([`LinearForces::eval`](crate::forces::LinearForces::eval),
+//! [`CompiledFields::force`](crate::fields::CompiledFields::force)), with their velocity
+//! derivative, so a method can evaluate them at a predicted state. User force systems read the
+//! live components; the multi-evaluation and implicit methods (a later step of Mote's plan)
+//! will run the force stages again on a predicted state written into the live components and
+//! restore the step's state afterwards, so user forces take part in every integrator without
+//! the stage order changing.
 
 mod euler;
 

@@ -2,8 +2,8 @@
 //!
 //! Per particle, in this order:
 //! 1. `age += dt`;
-//! 2. a particle whose position, velocity or force is not finite, or whose mass is not finite
-//!    and > 0, is removed and counted in [`EffectStats::invalid`](crate::EffectStats::invalid):
+//! 2. a particle whose position, velocity or force is not finite, or whose mass or lifetime is
+//!    not > 0 (NaN included), is removed and counted in [`EffectStats::invalid`](crate::EffectStats::invalid):
 //!    bad state never spreads, and never goes unreported;
 //! 3. a particle with `age >= lifetime` is despawned (counted as expired);
 //! 4. a particle whose effect no longer exists is despawned (counted in
@@ -54,7 +54,7 @@ impl LifecycleScratch {
     fn visit(
         &mut self,
         table: &EffectTable,
-        dt: f32,
+        dt: f64,
         entity: Entity,
         effect: EffectId,
         age: &mut Age,
@@ -71,7 +71,7 @@ impl LifecycleScratch {
         age.0 += dt;
         if !valid {
             self.doomed.push((entity, effect, Fate::Invalid));
-        } else if age.0 >= life.0 {
+        } else if age.0 + crate::emit::TIME_SLACK >= f64::from(life.0) {
             self.doomed.push((entity, effect, Fate::Expired));
         } else {
             let i = effect.index();
@@ -113,7 +113,7 @@ pub fn lifecycle(
     par: Res<Parallelism>,
     mut scratch: Local<Parallel<LifecycleScratch>>,
 ) {
-    let dt = clock.dt as f32;
+    let dt = clock.dt;
     {
         let table = &*table;
         let scratch = &*scratch;
@@ -130,7 +130,8 @@ pub fn lifecycle(
                     for (((&e, &effect), (age, life)), ((x, v), (f, m))) in
                         ids.zip(ages.iter_mut().zip(lives)).zip(state)
                     {
-                        s.visit(table, dt, e, effect, age, life, state_is_valid(x, v, f, m));
+                        let valid = state_is_valid(x, v, f, m) && life.0 > 0.0;
+                        s.visit(table, dt, e, effect, age, life, valid);
                     }
                 },
             );
