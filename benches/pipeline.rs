@@ -6,28 +6,30 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use mote_bench::{Baseline, Scenario, build_simulation};
 use std::time::Duration;
 
-const PARTICLES: usize = 100_000;
+const PARTICLES: [usize; 2] = [100_000, 1_000_000];
 
 fn pipeline(c: &mut Criterion) {
     let pool = mote::parallel::init_compute_pool();
     for scenario in Scenario::ALL {
-        let mut group = c.benchmark_group(scenario.name());
-        group
-            .sample_size(10)
-            .measurement_time(Duration::from_secs(3))
-            .throughput(Throughput::Elements(PARTICLES as u64));
-        for parallel in [false, true] {
-            let threads = if parallel { pool } else { 1 };
-            let mut sim = build_simulation(scenario, PARTICLES, parallel);
-            group.bench_function(BenchmarkId::new("mote", format!("{threads}t")), |b| {
-                b.iter(|| sim.step());
-            });
-            let mut base = Baseline::new(scenario, PARTICLES);
-            group.bench_function(BenchmarkId::new("fused_soa", format!("{threads}t")), |b| {
-                b.iter(|| base.step(parallel));
-            });
+        for n in PARTICLES {
+            let mut group = c.benchmark_group(format!("{}/{n}", scenario.name()));
+            group
+                .sample_size(10)
+                .measurement_time(Duration::from_secs(5))
+                .throughput(Throughput::Elements(n as u64));
+            for parallel in [false, true] {
+                let threads = if parallel { pool } else { 1 };
+                let mut sim = build_simulation(scenario, n, parallel);
+                group.bench_function(BenchmarkId::new("mote", format!("{threads}t")), |b| {
+                    b.iter(|| sim.step());
+                });
+                let mut base = Baseline::new(scenario, n);
+                group.bench_function(BenchmarkId::new("fused_soa", format!("{threads}t")), |b| {
+                    b.iter(|| base.step(parallel));
+                });
+            }
+            group.finish();
         }
-        group.finish();
     }
 }
 

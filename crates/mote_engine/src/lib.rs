@@ -27,6 +27,8 @@ pub mod forces;
 pub mod integrate;
 pub mod lifecycle;
 pub mod parallel;
+#[cfg(feature = "bevy_app")]
+pub mod plugin;
 pub mod schedule;
 pub mod simulation;
 pub mod snapshot;
@@ -43,6 +45,8 @@ pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
 pub use forces::ForceSettings;
 pub use integrate::Integrator;
 pub use parallel::Parallelism;
+#[cfg(feature = "bevy_app")]
+pub use plugin::MotePlugin;
 pub use schedule::{ActiveStages, MoteSchedule, MoteSystems};
 pub use simulation::{FrameReport, SimClock, Simulation, StepConfig, StepError};
 pub use validate::{Issue, ValidationErrors};
