@@ -18,37 +18,17 @@
 //!
 //! State is `f32`; every tolerance is a bound on `f32` round-off or on the `O(dt)` error of
 //! implementation 1, derived where it is used.
+mod common;
 
 use bevy_ecs::entity::Entity;
+use common::{EPS, amax, assert_close, d, pos, spawn, vel};
 use glam::DVec3;
 use mote::prelude::*;
-use mote::{
-    ColliderSettings, EffectSettings, ForceSettings, Integrator, Material, ParticleBundle,
-    ParticleId, PlaneSettings,
-};
+use mote::{ColliderSettings, EffectSettings, ForceSettings, Integrator, Material, PlaneSettings};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg32;
 
-const EPS: f64 = f32::EPSILON as f64;
 const GRAVITY: Vec3 = Vec3::new(0.0, -9.81, 0.0);
-
-fn d(v: Vec3) -> DVec3 {
-    v.as_dvec3()
-}
-
-/// Largest absolute component.
-fn amax(v: DVec3) -> f64 {
-    v.abs().max_element()
-}
-
-#[track_caller]
-fn assert_close(got: Vec3, want: DVec3, tol: f64, what: &str) {
-    let err = amax(d(got) - want);
-    assert!(
-        err <= tol,
-        "{what}: got {got:?}, want {want:?}, error {err:e} > tolerance {tol:e}"
-    );
-}
 
 fn plane(normal: Vec3, offset: f32, restitution: f32, friction: f32) -> ColliderSettings {
     ColliderSettings::Plane(PlaneSettings {
@@ -89,22 +69,8 @@ fn add_effect(
     .1
 }
 
-fn spawn(sim: &mut Simulation, id: EffectId, n: u64, x: Vec3, v: Vec3, m: f32) -> Entity {
-    sim.world_mut()
-        .spawn(ParticleBundle::new(ParticleId(n), id, x, v, m, 1e9))
-        .id()
-}
-
-fn pos(sim: &Simulation, e: Entity) -> Vec3 {
-    sim.world().get::<Position>(e).unwrap().0
-}
-
 fn prev(sim: &Simulation, e: Entity) -> Vec3 {
     sim.world().get::<PreviousPosition>(e).unwrap().0
-}
-
-fn vel(sim: &Simulation, e: Entity) -> Vec3 {
-    sim.world().get::<Velocity>(e).unwrap().0
 }
 
 /// Runs the stages of one step up to and including Integrate (forces from the effects).

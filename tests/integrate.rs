@@ -19,16 +19,15 @@
 //!
 //! State is `f32`; every tolerance below is a bound on `f32` round-off (unit round-off
 //! `u = EPSILON / 2`), written out where it is used.
+mod common;
 
+use common::{EPS, amax, assert_close, d, pos, spawn, vel};
 use glam::DVec3;
 use mote::prelude::*;
-use mote::{EffectSettings, ForceSettings, Integrator, ParticleBundle, ParticleId};
+use mote::{EffectSettings, ForceSettings, Integrator};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg32;
 
-use bevy_ecs::entity::Entity;
-
-const EPS: f64 = f32::EPSILON as f64;
 const BOTH: [Integrator; 2] = [Integrator::SymplecticEuler, Integrator::ForwardEuler];
 
 /// A simulation with one effect (no emitters, no colliders) whose settings are already loaded
@@ -48,38 +47,6 @@ fn sim_with(dt: f64, integrator: Integrator, forces: Vec<ForceSettings>) -> (Sim
         .unwrap();
     sim.run_stage(MoteSystems::Emit);
     (sim, id)
-}
-
-fn spawn(sim: &mut Simulation, id: EffectId, n: u64, x: Vec3, v: Vec3, m: f32) -> Entity {
-    sim.world_mut()
-        .spawn(ParticleBundle::new(ParticleId(n), id, x, v, m, 1e9))
-        .id()
-}
-
-fn pos(sim: &Simulation, e: Entity) -> Vec3 {
-    sim.world().get::<Position>(e).unwrap().0
-}
-
-fn vel(sim: &Simulation, e: Entity) -> Vec3 {
-    sim.world().get::<Velocity>(e).unwrap().0
-}
-
-fn d(v: Vec3) -> DVec3 {
-    v.as_dvec3()
-}
-
-/// Largest absolute component.
-fn amax(v: DVec3) -> f64 {
-    v.abs().max_element()
-}
-
-#[track_caller]
-fn assert_close(got: Vec3, want: DVec3, tol: f64, what: &str) {
-    let err = amax(d(got) - want);
-    assert!(
-        err <= tol,
-        "{what}: got {got:?}, want {want:?}, error {err:e} > tolerance {tol:e}"
-    );
 }
 
 /// The `dt` the engine's `f32` state is stepped with.

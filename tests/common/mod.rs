@@ -50,3 +50,36 @@ pub fn effect_entity(sim: &mut Simulation, effect: EffectId) -> bevy_ecs::entity
         .map(|(e, ..)| e)
         .expect("effect entity exists")
 }
+
+/// f32 machine epsilon, as f64, for round-off bounds.
+pub const EPS: f64 = f32::EPSILON as f64;
+
+/// To f64.
+pub fn d(v: Vec3) -> glam::DVec3 {
+    v.as_dvec3()
+}
+
+/// Largest absolute component.
+pub fn amax(v: glam::DVec3) -> f64 {
+    v.abs().max_element()
+}
+
+/// `got` is within `tol` of `want` in every component.
+#[track_caller]
+pub fn assert_close(got: Vec3, want: glam::DVec3, tol: f64, what: &str) {
+    let err = amax(d(got) - want);
+    assert!(
+        err <= tol,
+        "{what}: got {got:?}, want {want:?}, error {err:e} > tolerance {tol:e}"
+    );
+}
+
+/// A particle's position.
+pub fn pos(sim: &Simulation, e: bevy_ecs::entity::Entity) -> Vec3 {
+    sim.world().get::<Position>(e).unwrap().0
+}
+
+/// A particle's velocity.
+pub fn vel(sim: &Simulation, e: bevy_ecs::entity::Entity) -> Vec3 {
+    sim.world().get::<Velocity>(e).unwrap().0
+}
