@@ -141,7 +141,12 @@ pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, Preset
         Ok(s) => s,
         Err(e) => {
             let path = e.path().to_string();
-            let path = if path == "." { String::new() } else { path };
+            // serde_path_to_error writes "." for the root and "?" where it lost track.
+            let path = path
+                .split('.')
+                .filter(|seg| !seg.is_empty() && *seg != "?")
+                .collect::<Vec<_>>()
+                .join(".");
             let spanned = de.span_error(e.into_inner());
             return Err(parse_error(path, spanned));
         }
