@@ -154,10 +154,14 @@ fn try_run(
     for step in 1..=steps {
         sim.step();
         if bar.is_none() && start.elapsed() > Duration::from_secs(1) && step < steps {
-            let b = ProgressBar::new(steps).with_style(
-                ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {elapsed} (eta {eta})")
+            let b = ProgressBar::new(steps)
+                .with_elapsed(start.elapsed())
+                .with_style(
+                    ProgressStyle::with_template(
+                        "{bar:40} {pos}/{len} steps  {elapsed} (eta {eta})",
+                    )
                     .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            );
+                );
             bar = Some(b);
         }
         if let Some(b) = &bar {
