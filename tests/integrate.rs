@@ -62,6 +62,29 @@ fn dt32(dt: f64) -> f64 {
 /// `<= u` of the larger operand, so `|err v| <= 4 u (|v0| + dt |F| / m) = 2 EPS (...)`; we allow
 /// `4 EPS (...)`. The position adds one product and one sum: `4 EPS (|x0| + dt |v|)` plus
 /// `dt` times the velocity error (symplectic Euler moves with the new velocity).
+/// One step of the method in f64 from `(x0, v0)` under force `f` on mass `m` with step `h`
+/// (the f32 step actually used), and round-off bounds: at most 3-4 f32 roundings per value,
+/// doubled. The position moves with `v1` (symplectic) or `v0` (forward), so its bound takes the
+/// larger of the two.
+fn expected_step(
+    integrator: Integrator,
+    x0: Vec3,
+    v0: Vec3,
+    f: Vec3,
+    m: f32,
+    h: f64,
+) -> (DVec3, DVec3, f64, f64) {
+    let a = d(f) / f64::from(m);
+    let v1 = d(v0) + h * a;
+    let x1 = match integrator {
+        Integrator::SymplecticEuler => d(x0) + h * v1,
+        Integrator::ForwardEuler => d(x0) + h * d(v0),
+    };
+    let tol_v = 4.0 * EPS * (amax(d(v0)) + h * amax(a));
+    let tol_x = 4.0 * EPS * (amax(d(x0)) + h * amax(v1).max(amax(d(v0)))) + h * tol_v;
+    (x1, v1, tol_x, tol_v)
+}
+
 #[test]
 fn integrate_stage_follows_each_method_update_with_hand_set_force() {
     let dt = 1.0 / 30.0;
@@ -88,14 +111,7 @@ fn integrate_stage_follows_each_method_update_with_hand_set_force() {
         }
         sim.run_stage(MoteSystems::Integrate);
         for (e, x0, v0, f, m) in cases {
-            let a = d(f) / f64::from(m);
-            let v1 = d(v0) + h * a;
-            let x1 = match integrator {
-                Integrator::SymplecticEuler => d(x0) + h * v1,
-                Integrator::ForwardEuler => d(x0) + h * d(v0),
-            };
-            let tol_v = 4.0 * EPS * (amax(d(v0)) + h * amax(a));
-            let tol_x = 4.0 * EPS * (amax(d(x0)) + h * amax(v1).max(amax(d(v0)))) + h * tol_v;
+            let (x1, v1, tol_x, tol_v) = expected_step(integrator, x0, v0, f, m, h);
             assert_close(vel(&sim, e), v1, tol_v, &format!("{integrator:?} velocity"));
             assert_close(pos(&sim, e), x1, tol_x, &format!("{integrator:?} position"));
             let prev = sim.world().get::<PreviousPosition>(e).unwrap().0;
@@ -141,14 +157,7 @@ fn force_stages_then_integrate_apply_gravity_and_drag() {
         assert_close(f, f_want, 8.0 * EPS * f_scale, "accumulated force");
 
         sim.run_stage(MoteSystems::Integrate);
-        let a = d(f) / f64::from(m);
-        let v1 = d(v0) + h * a;
-        let x1 = match integrator {
-            Integrator::SymplecticEuler => d(x0) + h * v1,
-            Integrator::ForwardEuler => d(x0) + h * d(v0),
-        };
-        let tol_v = 4.0 * EPS * (amax(d(v0)) + h * amax(a));
-        let tol_x = 4.0 * EPS * (amax(d(x0)) + h * amax(v1)) + h * tol_v;
+        let (x1, v1, tol_x, tol_v) = expected_step(integrator, x0, v0, f, m, h);
         assert_close(vel(&sim, e), v1, tol_v, &format!("{integrator:?} velocity"));
         assert_close(pos(&sim, e), x1, tol_x, &format!("{integrator:?} position"));
     }

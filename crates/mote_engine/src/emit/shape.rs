@@ -88,24 +88,6 @@ impl Shape {
             }
         }
     }
-
-    /// Whether `offset` (relative to the emitter) lies in the shape, with tolerance `tol` (m).
-    /// `axis` is the emitter's unit direction (the cone's axis).
-    #[must_use]
-    pub fn contains(&self, axis: Vec3, offset: Vec3, tol: f32) -> bool {
-        match *self {
-            Shape::Point => offset.length() <= tol,
-            Shape::Sphere { radius } => offset.length() <= radius + tol,
-            Shape::Box { half_extents } => {
-                offset.abs().cmple(half_extents + Vec3::splat(tol)).all()
-            }
-            Shape::Cone { half_angle, height } => {
-                let h = offset.dot(axis);
-                let radial = (offset - h * axis).length();
-                h >= -tol && h <= height + tol && radial <= h * half_angle.tan() + tol
-            }
-        }
-    }
 }
 
 /// A direction uniform on the unit sphere: `z = 1 - 2u`, azimuth uniform.
