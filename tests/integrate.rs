@@ -79,6 +79,7 @@ fn expected_step(
     let x1 = match integrator {
         Integrator::SymplecticEuler => d(x0) + h * v1,
         Integrator::ForwardEuler => d(x0) + h * d(v0),
+        other => unreachable!("{other:?} is covered by tests/integrators.rs"),
     };
     let tol_v = 4.0 * EPS * (amax(d(v0)) + h * amax(a));
     let tol_x = 4.0 * EPS * (amax(d(x0)) + h * amax(v1).max(amax(d(v0)))) + h * tol_v;
@@ -186,6 +187,7 @@ fn closed_form(integrator: Integrator, n: u32, h: f64) -> DVec3 {
     let tri = match integrator {
         Integrator::SymplecticEuler => nf * (nf + 1.0) / 2.0,
         Integrator::ForwardEuler => nf * (nf - 1.0) / 2.0,
+        other => unreachable!("{other:?} is covered by tests/integrators.rs"),
     };
     d(X0) + nf * h * d(V0) + d(G) * h * h * tri
 }

@@ -77,7 +77,7 @@ fn user_system_ordered_in_a_stage_passes_the_ambiguity_check() {
                 }
             })
             .in_set(MoteSystems::AccumulateForces)
-            .after(mote::forces::accumulate_linear_forces),
+            .after(mote::forces::accumulate_spring_forces),
         );
     })
     .expect("an ordered user force is not ambiguous");

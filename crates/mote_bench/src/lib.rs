@@ -13,6 +13,7 @@ use std::time::Instant;
 use bevy_tasks::ComputeTaskPool;
 use glam::Vec3;
 use mote_engine::effect::EffectParams;
+use mote_engine::integrate::{ExplicitMethod, Scheme};
 use mote_engine::{
     EffectSettings, Force, Mass, ParticleBundle, ParticleId, Position, Simulation, StepConfig,
     Velocity, integrate, lifecycle,
@@ -194,15 +195,31 @@ fn fused_step(
 ) {
     for i in 0..position.len() {
         let (x, v, m) = (position[i], velocity[i], mass[i]);
-        let mut f = params.forces.eval(v, m);
-        if !params.fields.fields.is_empty() {
-            f += params.fields.force(x, v);
-        }
-        let (mut nx, mut nv) = match params.integrator {
-            mote_engine::Integrator::SymplecticEuler => {
+        let force = |x: Vec3, v: Vec3| {
+            let mut f = params.forces.eval(x, v, m);
+            if !params.fields.fields.is_empty() {
+                f += params.fields.force(x, v);
+            }
+            f
+        };
+        let f = force(x, v);
+        let (mut nx, mut nv) = match params.scheme {
+            Scheme::Explicit(ExplicitMethod::ForwardEuler) => {
+                integrate::forward_euler(x, v, f / m, dt)
+            }
+            Scheme::Explicit(ExplicitMethod::SymplecticEuler | ExplicitMethod::Staggered) => {
                 integrate::symplectic_euler(x, v, f / m, dt)
             }
-            mote_engine::Integrator::ForwardEuler => integrate::forward_euler(x, v, f / m, dt),
+            Scheme::Solve(s) => {
+                // The per-particle forces are linear in x and v with declared K and D, so
+                // the implicit step has the closed form a = F(xp, vp) / (m + cx K + cv D).
+                let (xp, vp) = s.predict(x, v, f / m, dt);
+                let (cx, cv) = s.coefficients(dt, dt);
+                let k = params.forces.stiffness;
+                let d = params.forces.drag + params.fields.wind_drag();
+                let a = force(xp, vp) / (m + cx * k + cv * d);
+                s.finish(x, v, xp + cx * a, vp + cv * a, a, dt)
+            }
         };
         params.colliders.resolve(
             x,

@@ -108,6 +108,10 @@ pub struct ParticleBundle {
     pub age: Age,
     /// Lifetime (s).
     pub lifetime: Lifetime,
+    /// The integrate stage's per-step solve state.
+    pub scratch: crate::integrate::SolveScratch,
+    /// Previous step length, for the staggered integrators.
+    pub last_step: crate::integrate::LastStep,
 }
 
 impl ParticleBundle {
@@ -131,6 +135,8 @@ impl ParticleBundle {
             force: Force::default(),
             age: Age(0.0),
             lifetime: Lifetime(lifetime),
+            scratch: crate::integrate::SolveScratch::default(),
+            last_step: crate::integrate::LastStep::default(),
         }
     }
 }

@@ -15,7 +15,9 @@ use crate::components::EffectId;
 use crate::emit::EmitterSettings;
 use crate::fields::{CompiledFields, FieldSettings};
 use crate::forces::{ForceSettings, LinearForces};
-use crate::integrate::Integrator;
+use crate::integrate::{
+    Integrator, Limit, Scheme, SolverSettings, StepLimits, StiffnessRates, Substeps,
+};
 use crate::validate::{ValidationErrors, Validator};
 
 /// Default fixed step of an effect (s): 1/60.
@@ -49,6 +51,14 @@ pub struct EffectSettings {
     /// Time integrator. Default [`Integrator::SymplecticEuler`].
     #[serde(default)]
     pub integrator: Integrator,
+    /// Tolerances and caps of the implicit integrators' solves. Default
+    /// [`SolverSettings::default`].
+    #[serde(default)]
+    pub solver: SolverSettings,
+    /// Substeps per step: `Fixed(n)` (default `Fixed(1)`) or `Auto(max: n)`, which keeps
+    /// every substep below the integrator's stable limit.
+    #[serde(default)]
+    pub substeps: Substeps,
     /// Most particles alive at once (emission stops there; a lowered capacity culls the
     /// oldest). Default 100000.
     #[serde(default = "default_capacity")]
@@ -85,6 +95,8 @@ impl Default for EffectSettings {
             dt: DEFAULT_DT,
             duration: default_duration(),
             integrator: Integrator::default(),
+            solver: SolverSettings::default(),
+            substeps: Substeps::default(),
             capacity: DEFAULT_CAPACITY,
             emitters: Vec::new(),
             forces: Vec::new(),
@@ -107,68 +119,183 @@ impl EffectSettings {
             );
         }
         v.positive("duration", self.duration);
+        v.field("integrator", |v| self.integrator.validate(v));
+        v.field("solver", |v| self.solver.validate(v));
+        v.field("substeps", |v| self.substeps.validate(v));
         v.each("emitters", &self.emitters, |v, e| e.validate(v));
         v.each("forces", &self.forces, |v, f| f.validate(v));
         v.each("fields", &self.fields, |v, f| f.validate(v));
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
-        if let Some(rate) = self.drag_rate()
-            && self.dt.is_finite()
-            && rate * self.dt >= 2.0
-        {
-            v.fail(
-                "dt",
-                format!(
-                    "dt = {} s is unstable: the stiffest drag rate D/m is {rate:.4} 1/s and \
-                     explicit Euler needs dt D/m < 2 (largest stable dt {:.6} s)",
-                    self.dt,
-                    2.0 / rate
-                ),
-            );
+        if v.is_clean() && self.dt.is_finite() && self.dt > 0.0 {
+            let advice = self.stability(self.stiffness_rates());
+            if !advice.limits.stable.allows(advice.substep_dt) {
+                v.fail("dt", advice.unstable_message(self.integrator));
+            }
         }
         v.finish()
     }
 
-    /// The largest drag rate `D/m` (1/s) any emitted particle can have: all drag coefficients
-    /// (forces and wind fields) over the smallest emitted mass. `None` without drag or
-    /// emitters, or when a value is not finite.
+    /// The stiffest rates any emitted particle can have from these settings: springs to fixed
+    /// points `K/m` and all damping (drag, spring damping, wind-field coupling) `D/m`, over
+    /// the smallest emitted mass. Zero without emitters (the masses are not known yet:
+    /// [`Simulation::stability`](crate::Simulation::stability) uses the live particles' masses
+    /// and adds the spring networks).
     #[must_use]
-    pub fn drag_rate(&self) -> Option<f64> {
-        let d = f64::from(crate::forces::LinearForces::compile(&self.forces).drag)
-            + self
-                .fields
+    pub fn stiffness_rates(&self) -> StiffnessRates {
+        if self.emitters.is_empty() {
+            return StiffnessRates::default();
+        }
+        self.rates_at_mass(
+            self.emitters
                 .iter()
-                .map(|f| match f.acts {
-                    crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
-                })
-                .sum::<f64>();
-        let m = self
-            .emitters
-            .iter()
-            .map(|e| f64::from(e.mass.min()))
-            .fold(f64::INFINITY, f64::min);
-        let rate = d / m;
-        (d > 0.0 && m > 0.0 && rate.is_finite()).then_some(rate)
+                .map(|e| f64::from(e.mass.min()))
+                .fold(f64::INFINITY, f64::min),
+        )
     }
 
-    /// Advice that does not make the settings invalid: a step where explicit drag decay is
-    /// not monotone (`1 <= dt D/m < 2`: the velocity overshoots and oscillates in sign).
+    /// The rates of these settings' forces on a particle of mass `m` (kg).
+    #[must_use]
+    pub fn rates_at_mass(&self, m: f64) -> StiffnessRates {
+        let forces = LinearForces::compile(&self.forces);
+        let wind: f64 = self
+            .fields
+            .iter()
+            .map(|f| match f.acts {
+                crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
+            })
+            .sum();
+        if !(m.is_finite() && m > 0.0) {
+            return StiffnessRates::default();
+        }
+        StiffnessRates {
+            omega2: f64::from(forces.stiffness) / m,
+            damping: (f64::from(forces.drag) + wind) / m,
+        }
+    }
+
+    /// The advisor's verdict for this effect's integrator, dt and substeps at `rates`.
+    #[must_use]
+    pub fn stability(&self, rates: StiffnessRates) -> Stability {
+        Stability::assess(self.integrator, self.substeps, self.dt, rates)
+    }
+
+    /// Advice that does not make the settings invalid: a (sub)step at which drag decay is not
+    /// monotone (the velocity overshoots and oscillates in sign), with the numbers.
     #[must_use]
     pub fn advisories(&self) -> Vec<crate::validate::Issue> {
         let mut out = Vec::new();
-        if let Some(rate) = self.drag_rate() {
-            let d = rate * self.dt;
-            if (1.0..2.0).contains(&d) {
-                out.push(crate::validate::Issue {
-                    path: "dt".into(),
-                    message: format!(
-                        "dt D/m = {d:.3}: drag decay is not monotone (velocity flips sign each \
-                         step) for dt D/m > 1; largest monotone dt {:.6} s",
-                        1.0 / rate
-                    ),
-                });
-            }
+        let advice = self.stability(self.stiffness_rates());
+        if let Some(message) = advice.monotone_message(self.integrator) {
+            out.push(crate::validate::Issue {
+                path: "dt".into(),
+                message,
+            });
         }
         out
+    }
+}
+
+/// The advisor's verdict on one effect: its step, substeps and limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stability {
+    /// The effect's step (s).
+    pub dt: f64,
+    /// Substeps it will run.
+    pub substeps: u32,
+    /// `dt / substeps` (s).
+    pub substep_dt: f64,
+    /// The stable and monotone limits of its integrator at its rates.
+    pub limits: StepLimits,
+}
+
+impl Stability {
+    /// The verdict for `integrator` stepping `dt` (s) with `substeps` at `rates`.
+    #[must_use]
+    pub fn assess(
+        integrator: Integrator,
+        substeps: Substeps,
+        dt: f64,
+        rates: StiffnessRates,
+    ) -> Self {
+        let limits = integrator.step_limits(rates);
+        let n = substeps.count(dt, limits.stable);
+        Self {
+            dt,
+            substeps: n,
+            substep_dt: dt / f64::from(n),
+            limits,
+        }
+    }
+
+    /// Whether each substep is stable.
+    #[must_use]
+    pub fn is_stable(&self) -> bool {
+        self.limits.stable.allows(self.substep_dt)
+    }
+
+    /// Whether drag decays monotonically at each substep.
+    #[must_use]
+    pub fn is_monotone(&self) -> bool {
+        self.limits.monotone.allows(self.substep_dt)
+    }
+
+    fn rates_text(&self) -> String {
+        let r = self.limits.rates;
+        format!(
+            "stiffest K/m = {:.4e} 1/s^2 (w = dt sqrt(K/m) = {:.4}), D/m = {:.4e} 1/s \
+             (d = dt D/m = {:.4})",
+            r.omega2,
+            self.substep_dt * r.omega2.sqrt(),
+            r.damping,
+            self.substep_dt * r.damping
+        )
+    }
+
+    /// The message for an unstable step, with the numbers.
+    #[must_use]
+    pub fn unstable_message(&self, integrator: Integrator) -> String {
+        let step = if self.substeps > 1 {
+            format!(
+                "substep dt = {:.6} s ({} substeps)",
+                self.substep_dt, self.substeps
+            )
+        } else {
+            format!("dt = {} s", self.dt)
+        };
+        let fix = match self.limits.stable {
+            Limit::Below(max) => format!(
+                "largest stable dt {max:.6} s; use a smaller dt, `substeps: Auto(max: {})`, \
+                 or an unconditionally stable integrator (BackwardEuler, Trapezoidal, \
+                 ImplicitCompromise)",
+                ((self.dt / max).ceil() as u64).max(2)
+            ),
+            Limit::Never => "it is stable at no dt here; choose another integrator".into(),
+            Limit::Unconditional => String::new(),
+        };
+        format!(
+            "{step} is unstable for {}: {}; {fix}",
+            integrator.name(),
+            self.rates_text()
+        )
+    }
+
+    /// A warning when drag decay is not monotone at this step.
+    #[must_use]
+    pub fn monotone_message(&self, integrator: Integrator) -> Option<String> {
+        if self.is_monotone() {
+            return None;
+        }
+        let max = match self.limits.monotone {
+            Limit::Below(max) => format!("largest monotone dt {max:.6} s"),
+            _ => "monotone at no dt".into(),
+        };
+        Some(format!(
+            "dt = {:.6} s: drag decay is not monotone for {} (the velocity overshoots and \
+             flips sign each step): {}; {max}",
+            self.substep_dt,
+            integrator.name(),
+            self.rates_text()
+        ))
     }
 }
 
@@ -200,8 +327,52 @@ impl Effect {
     }
 }
 
-/// Counters of one effect, kept by the emit and lifecycle stages.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// Counters of an effect's integrator solves. A step that could not converge is accepted and
+/// counted here, never silently.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolverStats {
+    /// Force passes run after the first one of each (sub)step, in total.
+    pub extra_force_passes: u64,
+    /// Particle (or network) steps accepted at the Newton iteration cap without reaching the
+    /// tolerance.
+    pub unconverged: u64,
+    /// Most Newton iterations a particle needed in the last pass that finished one.
+    pub last_iterations: u32,
+    /// Largest relative Newton residual accepted in the last pass that finished a particle.
+    pub last_residual: f32,
+    /// Conjugate-gradient solves.
+    pub cg_solves: u64,
+    /// Conjugate-gradient iterations, in total.
+    pub cg_iterations: u64,
+    /// Conjugate-gradient solves that stopped at their cap above the tolerance.
+    pub cg_unconverged: u64,
+    /// Largest relative conjugate-gradient residual of the last pass that ran one.
+    pub last_cg_residual: f32,
+    /// Substeps of the last step.
+    pub substeps: u32,
+}
+
+impl SolverStats {
+    pub(crate) fn record(&mut self, t: &crate::integrate::solve::Tally, pass: u32) {
+        if pass > 1 {
+            self.extra_force_passes += 1;
+        }
+        self.unconverged += u64::from(t.unconverged);
+        if t.iterations > 0 || t.residual > 0.0 {
+            self.last_iterations = t.iterations;
+            self.last_residual = t.residual;
+        }
+        self.cg_solves += u64::from(t.cg_solves);
+        self.cg_iterations += u64::from(t.cg_iterations);
+        self.cg_unconverged += u64::from(t.cg_unconverged);
+        if t.cg_solves > 0 {
+            self.last_cg_residual = t.cg_residual;
+        }
+    }
+}
+
+/// Counters of one effect, kept by the emit, integrate and lifecycle stages.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EffectStats {
     /// Particles alive after the last stage that changed the count.
     pub alive: u32,
@@ -215,6 +386,8 @@ pub struct EffectStats {
     pub invalid: u64,
     /// Particles not emitted because the effect was at capacity.
     pub refused: u64,
+    /// The integrator's solves.
+    pub solver: SolverStats,
 }
 
 impl EffectStats {
@@ -230,6 +403,18 @@ impl EffectStats {
 pub struct EffectParams {
     /// Time integrator.
     pub integrator: Integrator,
+    /// The integrator in the uniform form the integrate stage runs.
+    pub scheme: Scheme,
+    /// Solver tolerances.
+    pub solver: SolverSettings,
+    /// Substeps.
+    pub substeps: Substeps,
+    /// The step the effect is authored for (s).
+    pub dt: f64,
+    /// Stiffest rates of the settings' own forces.
+    pub rates: StiffnessRates,
+    /// Last stable limit computed (for automatic substeps).
+    pub stable_cache: Option<(StiffnessRates, Limit)>,
     /// Capacity (particles).
     pub capacity: u32,
     /// The force stage's forces in linear form `F = m g - D v + D w`.
@@ -241,11 +426,29 @@ pub struct EffectParams {
 }
 
 impl EffectParams {
+    /// The stable-step limit of the integrator at `rates`, cached for the last rates asked.
+    pub fn cached_stable_limit(&mut self, rates: StiffnessRates) -> Limit {
+        match self.stable_cache {
+            Some((r, limit)) if r == rates => limit,
+            _ => {
+                let limit = self.integrator.step_limits(rates).stable;
+                self.stable_cache = Some((rates, limit));
+                limit
+            }
+        }
+    }
+
     /// Compiles validated settings.
     #[must_use]
     pub fn compile(settings: &EffectSettings) -> Self {
         Self {
             integrator: settings.integrator,
+            scheme: Scheme::of(settings.integrator),
+            solver: settings.solver,
+            substeps: settings.substeps,
+            dt: settings.dt,
+            rates: settings.stiffness_rates(),
+            stable_cache: None,
             capacity: settings.capacity,
             forces: LinearForces::compile(&settings.forces),
             fields: CompiledFields::compile(&settings.fields),

@@ -9,9 +9,9 @@
 //! |---|---|---|
 //! | [`MoteSystems::Emit`] | [`emit`] | rate with fractional accumulation, bursts, point/sphere/box/cone shapes |
 //! | [`MoteSystems::ClearForces`] | [`forces`] | `F = 0` |
-//! | [`MoteSystems::AccumulateForces`] | [`forces`] | gravity `m g`, drag `-D (v - v_wind)` |
+//! | [`MoteSystems::AccumulateForces`] | [`forces`] | gravity `m g`, drag `-D (v - v_wind)`, springs to fixed points and between particles |
 //! | [`MoteSystems::Advect`] | [`fields`] | constant + Perlin noise velocity fields, as wind `-D_f (v - u(x))` |
-//! | [`MoteSystems::Integrate`] | [`integrate`] | symplectic Euler, forward Euler |
+//! | [`MoteSystems::Integrate`] | [`integrate`] | every method of the notes: forward, symplectic (both orders) and staggered Euler, central differencing, trapezoidal, Newmark, backward Euler, implicit-velocity, staggered implicit/explicit, implicit compromise; Newton and conjugate-gradient solves; substeps |
 //! | [`MoteSystems::Collide`] | [`collide`] | planes, restitution, dry friction `vT' = max(0, 1 - mu dvN/|vT|) vT`, implementation 1 |
 //! | [`MoteSystems::Lifecycle`] | [`lifecycle`] | aging, expiry, invalid-state removal, capacity |
 //!
@@ -32,6 +32,7 @@ pub mod plugin;
 pub mod schedule;
 pub mod simulation;
 pub mod snapshot;
+pub mod step;
 pub mod validate;
 
 pub use collide::{ColliderSettings, Material, PlaneSettings};
@@ -39,11 +40,14 @@ pub use components::{
     Age, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position, PreviousPosition,
     Velocity,
 };
-pub use effect::{Effect, EffectParams, EffectSettings, EffectStats, EffectTable, spawn_effect};
+pub use effect::{
+    Effect, EffectParams, EffectSettings, EffectStats, EffectTable, SolverStats, Stability,
+    spawn_effect,
+};
 pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};
 pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
-pub use forces::ForceSettings;
-pub use integrate::Integrator;
+pub use forces::{Anchor, ForceSettings, Spring, SpringNetwork, attach_spring_network};
+pub use integrate::{Integrator, Limit, SolverSettings, StepLimits, StiffnessRates, Substeps};
 pub use parallel::Parallelism;
 #[cfg(feature = "bevy_app")]
 pub use plugin::MotePlugin;

@@ -3,17 +3,22 @@
 use bevy_app::{App, FixedUpdate, Plugin};
 use bevy_ecs::intern::Interned;
 use bevy_ecs::prelude::*;
-use bevy_ecs::schedule::ScheduleLabel;
+use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
 
-use crate::schedule::{MoteSystems, add_mote_systems};
-use crate::simulation::{SimClock, install_resources};
+use crate::schedule::{MoteSchedule, add_mote_systems};
+use crate::simulation::{SimClock, advance_clock, install_resources};
+use crate::step::run_step;
 
-/// Adds Mote's stages and systems to a schedule of the app (default `FixedUpdate`), and the
-/// resources they read. Each run of that schedule is one Mote step of `dt` seconds: set
-/// `dt` to the app's fixed time step (`Time<Fixed>` in bevy_time). Effects are spawned with
-/// [`spawn_effect`](crate::spawn_effect) on the app's world.
+/// Adds Mote to a Bevy app: the resources, the [`MoteSchedule`] holding Mote's stages and
+/// systems, and one system in the app's fixed schedule (default `FixedUpdate`) that runs a
+/// whole Mote step per run, with the force passes and substeps the integrators need
+/// ([`crate::step`]). Set `dt` to the app's fixed time step (`Time<Fixed>` in bevy_time).
+///
+/// Add your own systems to a stage with
+/// `app.add_systems(MoteSchedule, my_force.in_set(MoteSystems::AccumulateForces))`. Effects
+/// are spawned with [`spawn_effect`](crate::spawn_effect) on the app's world.
 pub struct MotePlugin {
-    /// Schedule that runs Mote's step. Default `FixedUpdate`.
+    /// Schedule whose every run is one Mote step. Default `FixedUpdate`.
     pub schedule: Interned<dyn ScheduleLabel>,
     /// Step length (s) of that schedule. Default 1/60.
     pub dt: f64,
@@ -32,19 +37,16 @@ impl Plugin for MotePlugin {
     fn build(&self, app: &mut App) {
         install_resources(app.world_mut());
         app.world_mut().resource_mut::<SimClock>().dt = self.dt;
-        app.edit_schedule(self.schedule, |schedule| {
-            add_mote_systems(schedule);
-            schedule.add_systems(
-                advance_clock
-                    .in_set(MoteSystems::Lifecycle)
-                    .after(crate::lifecycle::lifecycle),
-            );
-        });
+        let mut schedule = Schedule::new(MoteSchedule);
+        schedule.set_executor(SingleThreadedExecutor::new());
+        add_mote_systems(&mut schedule);
+        app.add_schedule(schedule);
+        app.add_systems(self.schedule, mote_step);
     }
 }
 
-/// Last system of a plugin-driven step: advances [`SimClock`] by one step.
-fn advance_clock(mut clock: ResMut<SimClock>) {
-    clock.step += 1;
-    clock.time += clock.dt;
+/// Runs one Mote step on the app's world and advances [`SimClock`].
+pub fn mote_step(world: &mut World) {
+    run_step(world, &mut |w| w.run_schedule(MoteSchedule));
+    advance_clock(world);
 }

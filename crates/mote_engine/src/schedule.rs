@@ -28,14 +28,18 @@ pub enum MoteSystems {
     /// Sets every particle's [`Force`](crate::Force) to zero.
     ClearForces,
     /// Adds each effect's forces into [`Force`](crate::Force) (gravity `m g`, drag
-    /// `-D (v - v_wind)`, ...). Reads position, velocity and mass.
+    /// `-D (v - v_wind)`, springs, ...). Reads position, velocity and mass. Runs once per force
+    /// pass: integrators that need forces at a predicted state run this stage again with that
+    /// state in the components (see [`crate::integrate`]).
     AccumulateForces,
     /// Samples each effect's velocity fields `u(x)` (constant, Perlin noise, ...) at the
     /// particles and applies them: as wind, the force `-D_f (v - u(x))` into
     /// [`Force`](crate::Force).
     Advect,
     /// Advances velocity and position by the effect's integrator from `a = F / m`, after saving
-    /// `x(t)` in [`PreviousPosition`](crate::PreviousPosition).
+    /// `x(t)` in [`PreviousPosition`](crate::PreviousPosition). Implicit and predictor methods
+    /// ask for more force passes (clear, accumulate, advect, integrate again) until their
+    /// solve converges; substeps repeat the force passes and the collide stage.
     Integrate,
     /// Checks the candidate positions against the effect's colliders and applies the collision
     /// response (restitution and friction) on the step's average velocity, replaying the
@@ -59,25 +63,54 @@ impl MoteSystems {
     ];
 }
 
-/// Which stages run when the schedule runs: all of them (a step), or just one
-/// ([`Simulation::run_stage`](crate::Simulation::run_stage), for headless tests).
+/// Which stages run when the schedule runs: a set of stages. A step runs the schedule several
+/// times with different sets (see [`crate::step`]); [`Simulation::run_stage`](crate::Simulation::run_stage)
+/// runs one stage, for headless tests.
 ///
-/// A missing resource means [`ActiveStages::All`], so a schedule built by a Bevy app without
+/// A missing resource means [`ActiveStages::ALL`], so a schedule built by a Bevy app without
 /// this resource runs every stage.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum ActiveStages {
-    /// Every stage runs.
-    #[default]
-    All,
-    /// Only this stage runs.
-    Only(MoteSystems),
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ActiveStages(u8);
+
+impl Default for ActiveStages {
+    fn default() -> Self {
+        Self::ALL
+    }
+}
+
+impl ActiveStages {
+    /// Every stage.
+    pub const ALL: Self = Self(0x7f);
+    /// No stage.
+    pub const NONE: Self = Self(0);
+    /// The force stages: clear, accumulate, advect.
+    pub const FORCES: Self = Self(
+        (1 << MoteSystems::ClearForces as u8)
+            | (1 << MoteSystems::AccumulateForces as u8)
+            | (1 << MoteSystems::Advect as u8),
+    );
+
+    /// Just `stage`.
+    #[must_use]
+    pub const fn only(stage: MoteSystems) -> Self {
+        Self(1 << stage as u8)
+    }
+
+    /// This set and `stage`.
+    #[must_use]
+    pub const fn with(self, stage: MoteSystems) -> Self {
+        Self(self.0 | (1 << stage as u8))
+    }
+
+    /// Whether `stage` is in the set.
+    #[must_use]
+    pub const fn contains(self, stage: MoteSystems) -> bool {
+        self.0 & (1 << stage as u8) != 0
+    }
 }
 
 fn stage_is_active(stage: MoteSystems) -> impl FnMut(Option<Res<ActiveStages>>) -> bool + Clone {
-    move |active: Option<Res<ActiveStages>>| match active.as_deref() {
-        None | Some(ActiveStages::All) => true,
-        Some(ActiveStages::Only(only)) => *only == stage,
-    }
+    move |active: Option<Res<ActiveStages>>| active.is_none_or(|a| a.contains(stage))
 }
 
 /// Wires the stage order into `schedule`: the one place the order is written.
@@ -115,14 +148,32 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     // Clear forces.
     schedule.add_systems(forces::clear_forces.in_set(MoteSystems::ClearForces));
 
-    // Accumulate forces: gravity and drag, in one pass per particle.
-    schedule.add_systems(forces::accumulate_linear_forces.in_set(MoteSystems::AccumulateForces));
+    // Accumulate forces: gravity, drag and springs to fixed points in one pass per particle;
+    // then the springs of spring networks.
+    schedule.add_systems(
+        (
+            forces::accumulate_linear_forces,
+            forces::accumulate_spring_forces,
+        )
+            .chain()
+            .in_set(MoteSystems::AccumulateForces),
+    );
 
     // Advect: velocity fields acting as wind.
     schedule.add_systems(fields::apply_velocity_fields.in_set(MoteSystems::Advect));
 
-    // Integrate: the effect's integrator.
-    schedule.add_systems(integrate::integrate_particles.in_set(MoteSystems::Integrate));
+    // Integrate: one pass of each effect's integrator for free particles, then for spring
+    // networks (coupled solves), then the bookkeeping that decides whether forces are needed
+    // at new iterates (another pass; see `crate::step`).
+    schedule.add_systems(
+        (
+            integrate::integrate_particles,
+            integrate::integrate_spring_networks,
+            integrate::finish_integrate_pass,
+        )
+            .chain()
+            .in_set(MoteSystems::Integrate),
+    );
 
     // Collide: planes, restitution and dry friction.
     schedule.add_systems(collide::collide_particles.in_set(MoteSystems::Collide));

@@ -7,11 +7,20 @@ use bevy_ecs::schedule::{
 use bevy_ecs::system::ScheduleSystem;
 
 use crate::components::EffectId;
-use crate::effect::{EffectSettings, EffectStats, EffectTable, spawn_effect};
+use crate::effect::{EffectSettings, EffectStats, EffectTable, Stability, spawn_effect};
 use crate::emit::ParticleIdAllocator;
+use crate::integrate::{IntegrationPasses, PassTallies};
 use crate::lifecycle::OrphanCount;
 use crate::parallel::{Parallelism, init_compute_pool};
 use crate::schedule::{ActiveStages, MoteSchedule, MoteSystems, add_mote_systems};
+use crate::step::{network_rates, run_one_stage, run_step};
+
+/// Advances [`SimClock`] by one step.
+pub fn advance_clock(world: &mut World) {
+    let mut clock = world.resource_mut::<SimClock>();
+    clock.step += 1;
+    clock.time += clock.dt;
+}
 use crate::validate::ValidationErrors;
 
 /// The fixed-step clock, read by the stage systems.
@@ -189,21 +198,50 @@ impl Simulation {
         *self.world.resource::<SimClock>()
     }
 
-    /// Runs one fixed step: every stage, in order; then advances the clock by `dt`.
+    /// Runs one fixed step: every stage in order, with the force passes and substeps the
+    /// effects' integrators need ([`crate::step`]); then advances the clock by `dt`.
     pub fn step(&mut self) {
-        *self.world.resource_mut::<ActiveStages>() = ActiveStages::All;
-        self.schedule.run(&mut self.world);
-        let mut clock = self.world.resource_mut::<SimClock>();
-        clock.step += 1;
-        clock.time += clock.dt;
+        let schedule = &mut self.schedule;
+        run_step(&mut self.world, &mut |w| schedule.run(w));
+        advance_clock(&mut self.world);
     }
 
     /// Runs exactly one stage (its built-in and user systems) with the current `dt`; the
-    /// clock does not move. For headless, stage-by-stage tests.
+    /// clock does not move. For headless, stage-by-stage tests. The integrate stage includes
+    /// the extra force passes its methods need ([`crate::step::run_one_stage`]).
     pub fn run_stage(&mut self, stage: MoteSystems) {
-        *self.world.resource_mut::<ActiveStages>() = ActiveStages::Only(stage);
-        self.schedule.run(&mut self.world);
-        *self.world.resource_mut::<ActiveStages>() = ActiveStages::All;
+        let schedule = &mut self.schedule;
+        run_one_stage(&mut self.world, stage, &mut |w| schedule.run(w));
+    }
+
+    /// The stable-step advisor for a live effect at this simulation's `dt`: the stiffest rates
+    /// of its forces and spring networks, the stable and monotone limits of its integrator,
+    /// and the substeps it runs.
+    pub fn stability(&mut self, effect: EffectId) -> Option<Stability> {
+        let networks = network_rates(&mut self.world);
+        let lightest = self
+            .world
+            .query::<(&crate::components::Mass, &EffectId)>()
+            .iter(&self.world)
+            .filter(|(_, e)| **e == effect)
+            .map(|(m, _)| f64::from(m.0))
+            .fold(f64::INFINITY, f64::min);
+        let mut q = self.world.query::<(&crate::effect::Effect, &EffectId)>();
+        let settings = q
+            .iter(&self.world)
+            .find(|(_, e)| **e == effect)
+            .map(|(s, _)| s.settings().clone())?;
+        let rates = networks
+            .iter()
+            .filter(|(e, _)| *e == effect)
+            .fold(settings.stiffness_rates(), |r, (_, n)| r.max(*n))
+            .max(settings.rates_at_mass(lightest));
+        Some(Stability::assess(
+            settings.integrator,
+            settings.substeps,
+            self.config.dt,
+            rates,
+        ))
     }
 
     /// Feeds a frame's time to the fixed-step accumulator and runs the steps that are due, at
@@ -266,6 +304,8 @@ pub fn install_resources(world: &mut World) {
     world.init_resource::<Parallelism>();
     world.init_resource::<ActiveStages>();
     world.init_resource::<OrphanCount>();
+    world.init_resource::<IntegrationPasses>();
+    world.init_resource::<PassTallies>();
 }
 
 /// Builds a schedule with every stage and ambiguity detection at error level, initialises it

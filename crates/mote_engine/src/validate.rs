@@ -50,6 +50,12 @@ impl Validator {
         Self::default()
     }
 
+    /// Whether no issue has been found so far.
+    #[must_use]
+    pub fn is_clean(&self) -> bool {
+        self.issues.is_empty()
+    }
+
     /// Runs `f` with `field` appended to the path (`.field`).
     pub fn field(&mut self, field: &str, f: impl FnOnce(&mut Self)) {
         self.path.push(field.to_owned());

@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
+use crate::integrate::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
-use crate::simulation::SimClock;
 use crate::validate::Validator;
 
 /// A collider of an effect, as written in presets.
@@ -120,14 +120,11 @@ impl CompiledColliders {
 pub fn collide_particles(
     mut q: Query<(&mut Position, &PreviousPosition, &mut Velocity, &EffectId)>,
     table: Res<EffectTable>,
-    clock: Res<SimClock>,
+    passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
 ) {
     let table = &*table;
-    let dt = clock.dt as f32;
-    if dt <= 0.0 {
-        return;
-    }
+    let passes = &*passes;
     if table
         .iter()
         .all(|(_, slot)| slot.params.colliders.is_empty())
@@ -142,6 +139,13 @@ pub fn collide_particles(
                 let Some(p) = lookup.params(*e) else {
                     continue;
                 };
+                // The effect's (sub)step length, if it steps in this substep.
+                let Some(dt) = passes.steps(e.index()) else {
+                    continue;
+                };
+                if dt <= 0.0 || p.colliders.is_empty() {
+                    continue;
+                }
                 let average = p.integrator.velocity_is_average();
                 p.colliders.resolve(x0.0, &mut x.0, &mut v.0, dt, average);
             }

@@ -138,6 +138,19 @@ impl CompiledFields {
         }
     }
 
+    /// Total coupling coefficient `sum D_f` of the wind fields (kg/s): their force's velocity
+    /// derivative is `-sum D_f I` (their position derivative, `D_f du/dx`, is not declared).
+    #[must_use]
+    #[inline]
+    pub fn wind_drag(&self) -> f32 {
+        self.fields
+            .iter()
+            .map(|f| match f.coupling {
+                FieldCoupling::Wind { drag } => drag,
+            })
+            .sum()
+    }
+
     /// Total force of the fields acting as wind (N).
     #[must_use]
     #[inline]

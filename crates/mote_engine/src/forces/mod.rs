@@ -3,19 +3,35 @@
 //!
 //! Forces are kept as pure functions of a particle's state (`x`, `v`, `m`), compiled per effect
 //! into [`LinearForces`], so an integrator can evaluate them at any state, not only the live
-//! components, and can read their derivatives (here `dF/dv = -D I`, `dF/dx = 0`).
+//! components, and each force states its derivatives (`dF/dx = -K I`, `dF/dv = -D I` for the
+//! per-particle forces; 3x3 blocks for springs between particles, [`pair_spring_jacobian`]):
+//! the implicit integrators build their Newton matrix from them.
+//!
+//! | force | formula | module |
+//! |---|---|---|
+//! | gravity | `m g` | [`gravity_force`] |
+//! | drag | `-D (v - v_wind)` | [`drag_force`] |
+//! | spring to a fixed point | `-K (x - x0)` | [`anchor_spring_force`] |
+//! | spring between particles | `-K (|d|/L - 1) u - D (w.u) u` | [`pair_spring_force`], [`SpringNetwork`] |
 
 mod drag;
 mod gravity;
+mod network;
+mod spring;
 
 pub use drag::drag_force;
 pub use gravity::gravity_force;
+pub use network::{
+    Anchor, NetworkError, Spring, SpringNetwork, SpringNode, accumulate_spring_forces,
+    attach_spring_network,
+};
+pub use spring::{anchor_spring_force, pair_spring_force, pair_spring_jacobian};
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::components::{EffectId, Force, Mass, Velocity};
+use crate::components::{EffectId, Force, Mass, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::validate::Validator;
@@ -34,6 +50,18 @@ pub enum ForceSettings {
         #[serde(default)]
         wind: Vec3,
     },
+    /// Zero-rest-length spring pulling every particle toward a fixed point, with simple
+    /// damping: `F = -K (x - anchor) - D v`. The notes' spring test problem.
+    Spring {
+        /// Fixed point `x0` (m). Default the origin.
+        #[serde(default)]
+        anchor: Vec3,
+        /// Stiffness `K` (N/m), >= 0.
+        stiffness: f32,
+        /// Damping `D` (kg/s), >= 0. Default 0. Critical damping is `2 sqrt(m K)`.
+        #[serde(default)]
+        damping: f32,
+    },
 }
 
 impl ForceSettings {
@@ -47,17 +75,29 @@ impl ForceSettings {
                 v.non_negative("coefficient", coefficient.into());
                 v.finite_vec3("wind", wind);
             }
+            ForceSettings::Spring {
+                anchor,
+                stiffness,
+                damping,
+            } => {
+                v.finite_vec3("anchor", anchor);
+                v.non_negative("stiffness", stiffness.into());
+                v.non_negative("damping", damping.into());
+            }
         }
     }
 }
 
-/// An effect's gravity and drag summed into one linear form:
+/// An effect's per-particle forces (gravity, drag, springs to fixed points) summed into one
+/// form, linear in `x` and `v`:
 ///
-/// `F(x, v, m) = m g - D v + D_w`, with `g = sum g_i`, `D = sum D_i`, `D_w = sum D_i w_i`,
+/// `F(x, v, m) = m g + D_w - D v + K_p - K x`, with `g = sum g_i`, `D = sum D_i`,
+/// `D_w = sum D_i w_i`, `K = sum K_j`, `K_p = sum K_j p_j`,
 ///
-/// which equals `sum m g_i - sum D_i (v - w_i)`. Stability (explicit Euler family): the drag
-/// time scale is `m / D`; symplectic and forward Euler decay monotonically for
-/// `dt D / m <= 1` and are stable for `dt D / m < 2`.
+/// which equals `sum m g_i - sum D_i (v - w_i) - sum K_j (x - p_j)`. Its derivatives are
+/// `dF/dx = -K I` and `dF/dv = -D I` exactly, so implicit methods solve it in closed form per
+/// particle. Time scales: `m / D` for drag, `1 / sqrt(K / m)` for the springs; the stable and
+/// monotone step for each integrator is in [`crate::integrate::StepLimits`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LinearForces {
     /// Total gravitational acceleration `g` (m/s^2).
@@ -66,6 +106,10 @@ pub struct LinearForces {
     pub drag: f32,
     /// `sum D_i w_i` (N): the drag force at rest.
     pub drag_wind: Vec3,
+    /// Total stiffness `K` of the springs to fixed points (N/m).
+    pub stiffness: f32,
+    /// `sum K_j p_j` (N): the spring force at the origin.
+    pub stiffness_anchor: Vec3,
 }
 
 impl LinearForces {
@@ -80,24 +124,48 @@ impl LinearForces {
                     out.drag += coefficient;
                     out.drag_wind += coefficient * wind;
                 }
+                ForceSettings::Spring {
+                    anchor,
+                    stiffness,
+                    damping,
+                } => {
+                    out.stiffness += stiffness;
+                    out.stiffness_anchor += stiffness * anchor;
+                    out.drag += damping;
+                }
             }
         }
         out
     }
 
-    /// The force on a particle of mass `m` (kg) moving at `v` (m/s), in newtons.
+    /// The force on a particle of mass `m` (kg) at `x` (m) moving at `v` (m/s), in newtons.
     #[must_use]
     #[inline]
-    pub fn eval(&self, v: Vec3, m: f32) -> Vec3 {
-        gravity_force(self.gravity, m) + self.drag_wind - self.drag * v
+    pub fn eval(&self, x: Vec3, v: Vec3, m: f32) -> Vec3 {
+        gravity_force(self.gravity, m) + self.drag_wind + self.stiffness_anchor
+            - self.drag * v
+            - self.stiffness * x
+    }
+
+    /// Whether the force depends on position (there is a spring).
+    #[must_use]
+    pub fn reads_position(&self) -> bool {
+        self.stiffness != 0.0
     }
 
     /// `dF/dv = -D` (times the identity), in kg/s, of these forces alone (a wind field adds its
-    /// own `-D_f`): what implicit velocity solves need.
+    /// own `-D_f`).
     #[must_use]
     #[inline]
     pub fn velocity_derivative(&self) -> f32 {
         -self.drag
+    }
+
+    /// `dF/dx = -K` (times the identity), in N/m.
+    #[must_use]
+    #[inline]
+    pub fn position_derivative(&self) -> f32 {
+        -self.stiffness
     }
 }
 
@@ -110,24 +178,25 @@ pub fn clear_forces(mut q: Query<&mut Force>, par: Res<Parallelism>) {
     });
 }
 
-/// Accumulate-forces stage, built-in part: adds each effect's [`LinearForces`] (gravity and
-/// drag) in one pass. Reads velocity and mass; writes force.
+/// Accumulate-forces stage, built-in part: adds each effect's [`LinearForces`] (gravity, drag,
+/// springs to fixed points) in one pass. Reads position, velocity and mass; writes force.
 pub fn accumulate_linear_forces(
-    mut q: Query<(&mut Force, &Velocity, &Mass, &EffectId)>,
+    mut q: Query<(&mut Force, &Position, &Velocity, &Mass, &EffectId)>,
     table: Res<EffectTable>,
     par: Res<Parallelism>,
 ) {
     let table = &*table;
-    for_each_table!(q, |(mut forces, velocities, masses, effects)| {
-        let data = (&mut *forces, velocities, masses, effects);
+    for_each_table!(q, |(mut forces, positions, velocities, masses, effects)| {
+        let data = (&mut *forces, positions, velocities, masses, effects);
         par_for_slices(
             par.parallel,
             data,
-            |(forces, velocities, masses, effects)| {
+            |(forces, positions, velocities, masses, effects)| {
                 let mut lookup = table.lookup();
-                for (((f, v), m), e) in forces.iter_mut().zip(velocities).zip(masses).zip(effects) {
+                let items = forces.iter_mut().zip(positions).zip(velocities);
+                for (((f, x), v), (m, e)) in items.zip(masses.iter().zip(effects)) {
                     if let Some(p) = lookup.params(*e) {
-                        f.0 += p.forces.eval(v.0, m.0);
+                        f.0 += p.forces.eval(x.0, v.0, m.0);
                     }
                 }
             },

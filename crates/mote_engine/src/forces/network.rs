@@ -1,0 +1,341 @@
+//! Springs between particles: a [`SpringNetwork`] (chains, grids, cloth), whose forces are
+//! added in the accumulate-forces stage and whose stiffness couples its particles in the
+//! implicit integrators' solves (a sparse symmetric system, conjugate gradients).
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+
+use super::spring::{anchor_spring_force, pair_spring_force};
+use crate::components::{EffectId, Force, Position, Velocity};
+
+/// A spring between nodes `a` and `b` of a network ([`pair_spring_force`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spring {
+    /// First node (index into [`SpringNetwork::nodes`]).
+    pub a: u32,
+    /// Second node.
+    pub b: u32,
+    /// Stiffness `K`: N/m for `rest_length = 0`, N for the strain form (`|d|/L - 1` is
+    /// dimensionless), so the axial stiffness is `K / L` (N/m).
+    pub stiffness: f32,
+    /// Rest length `L` (m), >= 0.
+    pub rest_length: f32,
+    /// Damping `D` (kg/s), >= 0; along the spring when `L > 0`.
+    pub damping: f32,
+}
+
+/// A node held by a zero-rest-length spring to a fixed point: `F = -K (x - point) - D v`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Anchor {
+    /// Node (index into [`SpringNetwork::nodes`]).
+    pub node: u32,
+    /// Fixed point (m).
+    pub point: Vec3,
+    /// Stiffness `K` (N/m), >= 0.
+    pub stiffness: f32,
+    /// Damping `D` (kg/s), >= 0.
+    pub damping: f32,
+}
+
+/// Why a network was refused.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum NetworkError {
+    /// A spring or anchor names a node that does not exist.
+    #[error("{what} {index} names node {node}, but the network has {len} nodes")]
+    NodeOutOfRange {
+        /// "spring" or "anchor".
+        what: &'static str,
+        /// Index of the spring or anchor.
+        index: usize,
+        /// The node it names.
+        node: u32,
+        /// Number of nodes.
+        len: usize,
+    },
+    /// A spring joins a node to itself.
+    #[error("spring {0} joins a node to itself")]
+    SelfSpring(usize),
+    /// A parameter is negative, NaN or infinite.
+    #[error("{what} {index}: {field} must be finite and >= 0 (got {value})")]
+    BadParameter {
+        /// "spring" or "anchor".
+        what: &'static str,
+        /// Index of the spring or anchor.
+        index: usize,
+        /// Parameter name.
+        field: &'static str,
+        /// Its value.
+        value: f32,
+    },
+    /// A node entity is not a particle of the network's effect.
+    #[error("node {0} is not a particle of effect {1:?}")]
+    NotAParticle(usize, EffectId),
+    /// A node already belongs to a network.
+    #[error("node {0} already belongs to a spring network")]
+    AlreadyInNetwork(usize),
+}
+
+/// Springs between particles of one effect, on an entity of its own (with the effect's
+/// [`EffectId`]). Each node particle carries a [`SpringNode`]. Build it with
+/// [`SpringNetwork::new`] and add it with [`attach_spring_network`].
+///
+/// Forces (accumulate stage): every spring adds [`pair_spring_force`] to `a` and its negative
+/// to `b` (total momentum is conserved), every anchor `-K (x - point) - D v`. Implicit
+/// integrators solve the network's particles together: the system matrix
+/// `M + c_x H + c_v C` (mass, stiffness and damping blocks, [`pair_spring_jacobian`]) is
+/// sparse, symmetric and positive definite, and is solved by preconditioned conjugate
+/// gradients without forming it.
+///
+/// [`pair_spring_jacobian`]: super::pair_spring_jacobian
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct SpringNetwork {
+    nodes: Vec<Entity>,
+    springs: Vec<Spring>,
+    anchors: Vec<Anchor>,
+}
+
+impl SpringNetwork {
+    /// A network over `nodes` (particle entities) with the given springs and anchors, checked:
+    /// indices in range, no spring from a node to itself, parameters finite and >= 0.
+    pub fn new(
+        nodes: Vec<Entity>,
+        springs: Vec<Spring>,
+        anchors: Vec<Anchor>,
+    ) -> Result<Self, NetworkError> {
+        let len = nodes.len();
+        let check = |what, index, field, value: f32| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(NetworkError::BadParameter {
+                    what,
+                    index,
+                    field,
+                    value,
+                })
+            }
+        };
+        for (i, s) in springs.iter().enumerate() {
+            for node in [s.a, s.b] {
+                if node as usize >= len {
+                    return Err(NetworkError::NodeOutOfRange {
+                        what: "spring",
+                        index: i,
+                        node,
+                        len,
+                    });
+                }
+            }
+            if s.a == s.b {
+                return Err(NetworkError::SelfSpring(i));
+            }
+            check("spring", i, "stiffness", s.stiffness)?;
+            check("spring", i, "rest_length", s.rest_length)?;
+            check("spring", i, "damping", s.damping)?;
+        }
+        for (i, a) in anchors.iter().enumerate() {
+            if a.node as usize >= len {
+                return Err(NetworkError::NodeOutOfRange {
+                    what: "anchor",
+                    index: i,
+                    node: a.node,
+                    len,
+                });
+            }
+            check("anchor", i, "stiffness", a.stiffness)?;
+            check("anchor", i, "damping", a.damping)?;
+            for c in a.point.to_array() {
+                check("anchor", i, "point", c)?;
+            }
+        }
+        Ok(Self {
+            nodes,
+            springs,
+            anchors,
+        })
+    }
+
+    /// Node particles.
+    #[must_use]
+    pub fn nodes(&self) -> &[Entity] {
+        &self.nodes
+    }
+
+    /// Springs.
+    #[must_use]
+    pub fn springs(&self) -> &[Spring] {
+        &self.springs
+    }
+
+    /// Anchors.
+    #[must_use]
+    pub fn anchors(&self) -> &[Anchor] {
+        &self.anchors
+    }
+
+    /// The network's forces at the given node states (N), `out[i]` for node `i`.
+    pub fn forces(&self, x: &[Vec3], v: &[Vec3], out: &mut [Vec3]) {
+        for s in &self.springs {
+            let (a, b) = (s.a as usize, s.b as usize);
+            let f = pair_spring_force(
+                s.stiffness,
+                s.rest_length,
+                s.damping,
+                x[a] - x[b],
+                v[a] - v[b],
+            );
+            out[a] += f;
+            out[b] -= f;
+        }
+        for anchor in &self.anchors {
+            let i = anchor.node as usize;
+            out[i] +=
+                anchor_spring_force(anchor.stiffness, x[i], anchor.point) - anchor.damping * v[i];
+        }
+    }
+
+    /// Upper bounds on the network's rates for node masses `m`, by Gershgorin's theorem on
+    /// `M^-1 H` and `M^-1 C`: `(max omega^2, max D/m)` in 1/s^2 and 1/s. A spring of rest
+    /// length `L > 0` counts with its largest stiffness, the axial `K / L`.
+    #[must_use]
+    pub fn rate_bounds(&self, m: &[f32]) -> (f64, f64) {
+        let mut k = vec![0.0f64; self.nodes.len()];
+        let mut d = vec![0.0f64; self.nodes.len()];
+        for s in &self.springs {
+            let axial = if s.rest_length > 0.0 {
+                f64::from(s.stiffness) / f64::from(s.rest_length)
+            } else {
+                f64::from(s.stiffness)
+            };
+            for i in [s.a as usize, s.b as usize] {
+                k[i] += 2.0 * axial;
+                d[i] += 2.0 * f64::from(s.damping);
+            }
+        }
+        for a in &self.anchors {
+            k[a.node as usize] += f64::from(a.stiffness);
+            d[a.node as usize] += f64::from(a.damping);
+        }
+        let mut out = (0.0f64, 0.0f64);
+        for ((k, d), m) in k.iter().zip(&d).zip(m) {
+            let m = f64::from(*m);
+            if m > 0.0 {
+                out.0 = out.0.max(k / m);
+                out.1 = out.1.max(d / m);
+            }
+        }
+        out
+    }
+}
+
+/// Marks a particle as node `index` of the network on entity `network`. The integrate stage
+/// moves such particles with their network (coupled solves), not one by one.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SpringNode {
+    /// The entity holding the [`SpringNetwork`].
+    pub network: Entity,
+    /// Index among the network's nodes.
+    pub index: u32,
+}
+
+/// Adds a network to `effect`: checks that every node is a particle of that effect and in no
+/// other network, marks the nodes, and spawns the network's entity (returned).
+pub fn attach_spring_network(
+    world: &mut World,
+    effect: EffectId,
+    network: SpringNetwork,
+) -> Result<Entity, NetworkError> {
+    for (i, &node) in network.nodes.iter().enumerate() {
+        let Ok(e) = world.get_entity(node) else {
+            return Err(NetworkError::NotAParticle(i, effect));
+        };
+        if e.get::<EffectId>() != Some(&effect) || !e.contains::<Position>() {
+            return Err(NetworkError::NotAParticle(i, effect));
+        }
+        if e.contains::<SpringNode>() {
+            return Err(NetworkError::AlreadyInNetwork(i));
+        }
+    }
+    let mut unique = network.nodes.clone();
+    unique.sort_unstable();
+    if let Some(w) = unique.windows(2).position(|w| w[0] == w[1]) {
+        let dup = network
+            .nodes
+            .iter()
+            .rposition(|&n| n == unique[w])
+            .unwrap_or(w);
+        return Err(NetworkError::AlreadyInNetwork(dup));
+    }
+    let nodes = network.nodes.clone();
+    let entity = world
+        .spawn((network, effect, crate::integrate::NetworkSolve::default()))
+        .id();
+    for (i, node) in nodes.into_iter().enumerate() {
+        world.entity_mut(node).insert(SpringNode {
+            network: entity,
+            index: i as u32,
+        });
+    }
+    Ok(entity)
+}
+
+/// Gathers a network's node states; a node that is gone reads as `None`.
+pub(crate) fn gather_states(
+    network: &SpringNetwork,
+    nodes: &Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
+    x: &mut Vec<Vec3>,
+    v: &mut Vec<Vec3>,
+    present: &mut Vec<bool>,
+) {
+    x.clear();
+    v.clear();
+    present.clear();
+    for &node in &network.nodes {
+        match nodes.get(node) {
+            Ok((p, vel, _)) => {
+                x.push(p.0);
+                v.push(vel.0);
+                present.push(true);
+            }
+            Err(_) => {
+                x.push(Vec3::ZERO);
+                v.push(Vec3::ZERO);
+                present.push(false);
+            }
+        }
+    }
+}
+
+/// Gathered node states of one network: positions, velocities, presence, forces.
+pub type SpringScratch = (Vec<Vec3>, Vec<Vec3>, Vec<bool>, Vec<Vec3>);
+
+/// Accumulate-forces stage, built-in part: adds every network's spring and anchor forces to its
+/// nodes. Springs touching a node that was despawned are skipped. Reads position and velocity;
+/// writes force.
+pub fn accumulate_spring_forces(
+    networks: Query<&SpringNetwork>,
+    mut nodes: Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
+    mut scratch: Local<SpringScratch>,
+) {
+    let (x, v, present, f) = &mut *scratch;
+    for network in &networks {
+        gather_states(network, &nodes, x, v, present);
+        f.clear();
+        f.resize(x.len(), Vec3::ZERO);
+        if present.iter().all(|&p| p) {
+            network.forces(x, v, f);
+        } else {
+            let mut alive = network.clone();
+            alive
+                .springs
+                .retain(|s| present[s.a as usize] && present[s.b as usize]);
+            alive.anchors.retain(|a| present[a.node as usize]);
+            alive.forces(x, v, f);
+        }
+        for (&node, f) in network.nodes.iter().zip(f.iter()) {
+            if let Ok((_, _, mut force)) = nodes.get_mut(node) {
+                force.0 += *f;
+            }
+        }
+    }
+}

@@ -1,0 +1,85 @@
+//! The bookkeeping of force passes and substeps inside one step (see [`crate::integrate`]).
+
+use bevy_ecs::prelude::*;
+
+/// Where one effect stands in the current substep.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PassStatus {
+    /// Not stepping in this substep (it has fewer substeps, or is not planned).
+    #[default]
+    Idle,
+    /// The next integrate pass is the substep's first: forces are at the start state.
+    Start,
+    /// Particles are iterating: the next pass re-evaluates forces at their iterates.
+    Iterating,
+    /// Every particle has its final state for this substep.
+    Done,
+}
+
+/// One effect's plan and progress.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EffectPass {
+    /// Substeps this step.
+    pub substeps: u32,
+    /// Substep length (s).
+    pub dt: f32,
+    /// Progress in the current substep.
+    pub status: PassStatus,
+    /// Particles (or networks) still iterating after the last pass.
+    pub pending: u32,
+}
+
+/// Progress of the current step's force passes, read by the integrate and collide stages and
+/// by the step driver.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct IntegrationPasses {
+    /// Current substep (0-based).
+    pub substep: u32,
+    /// Most substeps of any effect this step.
+    pub substeps: u32,
+    /// Force passes run in the current substep.
+    pub pass: u32,
+    /// Per effect, by [`EffectId`](crate::EffectId) index.
+    pub effects: Vec<EffectPass>,
+}
+
+impl IntegrationPasses {
+    /// The plan of an effect, if any.
+    #[must_use]
+    #[inline]
+    pub fn effect(&self, index: usize) -> Option<&EffectPass> {
+        self.effects.get(index)
+    }
+
+    /// Whether an effect steps in the current substep (collide stage).
+    #[must_use]
+    #[inline]
+    pub fn steps(&self, index: usize) -> Option<f32> {
+        self.effects
+            .get(index)
+            .filter(|e| e.status != PassStatus::Idle)
+            .map(|e| e.dt)
+    }
+
+    /// Whether any effect needs forces at new iterates.
+    #[must_use]
+    pub fn needs_forces(&self) -> bool {
+        self.effects
+            .iter()
+            .any(|e| e.status == PassStatus::Iterating)
+    }
+
+    /// Marks the effects that step in `substep` as starting it.
+    pub fn begin_substep(&mut self, substep: u32) {
+        self.substep = substep;
+        self.pass = 0;
+        for e in &mut self.effects {
+            e.pending = 0;
+            e.status = if substep < e.substeps {
+                PassStatus::Start
+            } else {
+                PassStatus::Idle
+            };
+        }
+    }
+}

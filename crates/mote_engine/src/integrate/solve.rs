@@ -1,0 +1,817 @@
+//! The integrate stage's systems and solves: per-particle Newton in closed form, and
+//! preconditioned conjugate gradients for the particles of a spring network.
+
+use std::sync::Mutex;
+
+use bevy_ecs::prelude::*;
+use glam::{DMat3, DVec3, Vec3};
+
+use super::passes::{IntegrationPasses, PassStatus};
+use super::scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
+use super::staggered::kick_length;
+use super::{LastStep, SolveScratch, forward_euler, staggered_symplectic_euler, symplectic_euler};
+use crate::components::{EffectId, Force, Mass, Position, PreviousPosition, Velocity};
+use crate::effect::{EffectParams, EffectTable};
+use crate::forces::{SpringNetwork, SpringNode, pair_spring_force, pair_spring_jacobian};
+use crate::parallel::{Parallelism, for_each_table, par_for_slices};
+
+/// What one pass found for one effect.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Tally {
+    /// Particles (or networks) still iterating.
+    pub pending: u32,
+    /// Particles (or networks) accepted at the iteration cap without converging.
+    pub unconverged: u32,
+    /// Most Newton iterations a finished particle needed.
+    pub iterations: u32,
+    /// Largest relative residual accepted.
+    pub residual: f32,
+    /// Conjugate-gradient solves, their iterations, and those that hit the cap.
+    pub cg_solves: u32,
+    /// Conjugate-gradient iterations.
+    pub cg_iterations: u32,
+    /// Conjugate-gradient solves that stopped at the cap.
+    pub cg_unconverged: u32,
+    /// Largest relative conjugate-gradient residual.
+    pub cg_residual: f32,
+}
+
+impl Tally {
+    fn merge(&mut self, o: &Tally) {
+        self.pending += o.pending;
+        self.unconverged += o.unconverged;
+        self.iterations = self.iterations.max(o.iterations);
+        self.residual = self.residual.max(o.residual);
+        self.cg_solves += o.cg_solves;
+        self.cg_iterations += o.cg_iterations;
+        self.cg_unconverged += o.cg_unconverged;
+        self.cg_residual = self.cg_residual.max(o.cg_residual);
+    }
+}
+
+/// Per-effect tallies of a pass, merged from every thread and both integrate systems.
+#[derive(Resource, Debug, Default)]
+pub struct PassTallies(pub(crate) Vec<Tally>);
+
+fn merge_into(total: &mut Vec<Tally>, local: &[Tally]) {
+    if total.len() < local.len() {
+        total.resize(local.len(), Tally::default());
+    }
+    for (t, l) in total.iter_mut().zip(local) {
+        t.merge(l);
+    }
+}
+
+/// The per-particle stiffness `K` (N/m) and damping `D` (kg/s) an effect's built-in forces
+/// declare: `dF/dx = -K I`, `dF/dv = -D I`.
+#[inline]
+fn declared_rates(p: &EffectParams) -> (f32, f32) {
+    (p.forces.stiffness, p.forces.drag + p.fields.wind_drag())
+}
+
+/// The magnitude of the declared force terms at `(x, v)`, the scale the Newton residual is
+/// judged against (it holds the round-off of evaluating them).
+#[inline]
+fn force_scale(p: &EffectParams, x: Vec3, v: Vec3, m: f32, f: Vec3, a: Vec3) -> f32 {
+    let (k, d) = declared_rates(p);
+    f.length()
+        + m * a.length()
+        + k * x.length()
+        + p.forces.stiffness_anchor.length()
+        + d * v.length()
+        + p.forces.drag_wind.length()
+        + m * p.forces.gravity.length()
+}
+
+#[inline]
+fn predict(s: &SolveForm, x0: Vec3, v0: Vec3, a0: Vec3, dt: f32) -> (Vec3, Vec3) {
+    s.predict(x0, v0, a0, dt)
+}
+
+#[inline]
+fn coefficients(s: &SolveForm, dt: f32, last: f32) -> (f32, f32) {
+    s.coefficients(dt, last)
+}
+
+/// Writes the final state once `a` is known.
+#[inline]
+fn finish(
+    s: &SolveForm,
+    x: &mut Vec3,
+    v: &mut Vec3,
+    x0: Vec3,
+    sc: &mut SolveScratch,
+    dt: f32,
+    last: &mut f32,
+) {
+    match s.finish {
+        Finish::AtSolve => {}
+        Finish::Drift => *x = x0 + dt * *v,
+        Finish::Kick => *v = sc.v0 + dt * sc.a,
+    }
+    if s.staggered {
+        *last = dt;
+    }
+    sc.iteration = SolveScratch::DONE;
+}
+
+/// One particle, one pass.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn step_particle(
+    p: &EffectParams,
+    status: PassStatus,
+    dt: f32,
+    x: &mut Vec3,
+    x0: &mut Vec3,
+    v: &mut Vec3,
+    f: Vec3,
+    m: f32,
+    sc: &mut SolveScratch,
+    last: &mut f32,
+    tally: &mut Tally,
+) {
+    match (status, p.scheme) {
+        (PassStatus::Start, Scheme::Explicit(method)) => {
+            *x0 = *x;
+            let a = f / m;
+            (*x, *v) = match method {
+                ExplicitMethod::ForwardEuler => forward_euler(*x, *v, a, dt),
+                ExplicitMethod::SymplecticEuler => symplectic_euler(*x, *v, a, dt),
+                ExplicitMethod::Staggered => {
+                    let h = kick_length(*last, dt);
+                    *last = dt;
+                    staggered_symplectic_euler(*x, *v, a, h, dt)
+                }
+            };
+        }
+        (PassStatus::Start, Scheme::Solve(s)) => {
+            *x0 = *x;
+            sc.v0 = *v;
+            sc.a0 = f / m;
+            sc.iteration = 0;
+            let (xp, vp) = predict(&s, *x0, sc.v0, sc.a0, dt);
+            let (cx, cv) = coefficients(&s, dt, *last);
+            sc.a = if s.is_explicit() {
+                sc.a0
+            } else {
+                // Newton's first iterate, linearised about the start state:
+                // (m + cx K + cv D) a = F0 - K (xp - x0) - D (vp - v0).
+                let (k, d) = declared_rates(p);
+                (f - k * (xp - *x0) - d * (vp - sc.v0)) / (m + cx * k + cv * d)
+            };
+            *x = xp + cx * sc.a;
+            *v = vp + cv * sc.a;
+            tally.pending += 1;
+        }
+        (PassStatus::Iterating, Scheme::Solve(s)) if sc.iteration != SolveScratch::DONE => {
+            let (xp, vp) = predict(&s, *x0, sc.v0, sc.a0, dt);
+            let (cx, cv) = coefficients(&s, dt, *last);
+            if s.is_explicit() {
+                sc.a = f / m;
+                finish(&s, x, v, *x0, sc, dt, last);
+                return;
+            }
+            sc.iteration += 1;
+            let r = f - m * sc.a;
+            let scale = force_scale(p, *x, *v, m, f, sc.a);
+            let rel = if scale > 0.0 { r.length() / scale } else { 0.0 };
+            let converged = rel <= p.solver.tolerance;
+            if converged || sc.iteration >= p.solver.max_iterations {
+                if !converged {
+                    tally.unconverged += 1;
+                }
+                tally.residual = tally.residual.max(rel);
+                tally.iterations = tally.iterations.max(sc.iteration);
+                finish(&s, x, v, *x0, sc, dt, last);
+                return;
+            }
+            let (k, d) = declared_rates(p);
+            sc.a += r / (m + cx * k + cv * d);
+            *x = xp + cx * sc.a;
+            *v = vp + cv * sc.a;
+            tally.pending += 1;
+        }
+        _ => {}
+    }
+}
+
+/// Integrate stage, built-in part for free particles (not in a spring network): one pass of
+/// each effect's method (see [`crate::integrate`]). Reads force and mass; writes position,
+/// previous position, velocity and the solve scratch.
+#[allow(clippy::type_complexity)]
+pub fn integrate_particles(
+    mut q: Query<
+        (
+            &mut Position,
+            &mut PreviousPosition,
+            &mut Velocity,
+            &Force,
+            &Mass,
+            &mut SolveScratch,
+            &mut LastStep,
+            &EffectId,
+        ),
+        Without<SpringNode>,
+    >,
+    table: Res<EffectTable>,
+    passes: Res<IntegrationPasses>,
+    mut tallies: ResMut<PassTallies>,
+    par: Res<Parallelism>,
+) {
+    let table = &*table;
+    let passes = &*passes;
+    let total = Mutex::new(std::mem::take(&mut tallies.0));
+    for_each_table!(q, |(
+        mut xs,
+        mut x0s,
+        mut vs,
+        fs,
+        ms,
+        mut scs,
+        mut lasts,
+        effects,
+    )| {
+        let data = (
+            &mut *xs,
+            &mut *x0s,
+            &mut *vs,
+            (fs, ms),
+            (&mut *scs, &mut *lasts),
+            effects,
+        );
+        par_for_slices(
+            par.parallel,
+            data,
+            |(xs, x0s, vs, (fs, ms), (scs, lasts), effects)| {
+                let mut lookup = table.lookup();
+                let mut local: Vec<Tally> = Vec::new();
+                let items = xs.iter_mut().zip(x0s.iter_mut()).zip(vs.iter_mut());
+                let rest = fs.iter().zip(ms).zip(scs.iter_mut().zip(lasts.iter_mut()));
+                for ((((x, x0), v), ((f, m), (sc, last))), e) in items.zip(rest).zip(effects) {
+                    let Some(p) = lookup.params(*e) else {
+                        continue;
+                    };
+                    let Some(ep) = passes.effect(e.index()) else {
+                        continue;
+                    };
+                    if matches!(ep.status, PassStatus::Idle | PassStatus::Done) {
+                        continue;
+                    }
+                    let i = e.index();
+                    if local.len() <= i {
+                        local.resize(i + 1, Tally::default());
+                    }
+                    step_particle(
+                        p,
+                        ep.status,
+                        ep.dt,
+                        &mut x.0,
+                        &mut x0.0,
+                        &mut v.0,
+                        f.0,
+                        m.0,
+                        sc,
+                        &mut last.0,
+                        &mut local[i],
+                    );
+                }
+                if !local.is_empty() {
+                    merge_into(&mut total.lock().expect("tally lock"), &local);
+                }
+            },
+        );
+    });
+    tallies.0 = total.into_inner().expect("tally lock");
+}
+
+/// Progress of a spring network's solve in the current substep.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct NetworkSolve {
+    /// Newton iterations done; `SolveScratch::DONE` once finished.
+    pub iteration: u32,
+    /// Conjugate-gradient iterations of the last linear solve.
+    pub cg_iterations: u32,
+    /// Relative residual of the last linear solve.
+    pub cg_residual: f32,
+    /// Relative Newton residual of the last accepted step.
+    pub residual: f32,
+}
+
+/// Result of [`conjugate_gradient`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CgReport {
+    /// Iterations run.
+    pub iterations: u32,
+    /// `|b - A x| / |b|` at the end (0 for `b = 0`).
+    pub residual: f64,
+    /// Whether the residual reached the tolerance.
+    pub converged: bool,
+}
+
+/// Preconditioned conjugate gradients for a symmetric positive definite `A` given as a
+/// product `apply(p, out)` (out = A p), with the diagonal (Jacobi) preconditioner `1 / diag`.
+/// Starts from `x` (a warm start) and stops when `|b - A x| <= tolerance |b|` or after
+/// `max_iterations`.
+pub fn conjugate_gradient(
+    apply: impl Fn(&[DVec3], &mut [DVec3]),
+    diag: &[f64],
+    b: &[DVec3],
+    x: &mut [DVec3],
+    tolerance: f64,
+    max_iterations: u32,
+) -> CgReport {
+    let n = b.len();
+    let dot = |a: &[DVec3], b: &[DVec3]| a.iter().zip(b).map(|(a, b)| a.dot(*b)).sum::<f64>();
+    let b_norm = dot(b, b).sqrt();
+    if b_norm == 0.0 {
+        x.fill(DVec3::ZERO);
+        return CgReport {
+            iterations: 0,
+            residual: 0.0,
+            converged: true,
+        };
+    }
+    let mut r = vec![DVec3::ZERO; n];
+    let mut ap = vec![DVec3::ZERO; n];
+    apply(x, &mut ap);
+    for i in 0..n {
+        r[i] = b[i] - ap[i];
+    }
+    let mut z: Vec<DVec3> = r.iter().zip(diag).map(|(r, d)| *r / *d).collect();
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut res = dot(&r, &r).sqrt() / b_norm;
+    let mut it = 0;
+    while res > tolerance && it < max_iterations {
+        apply(&p, &mut ap);
+        let pap = dot(&p, &ap);
+        if pap <= 0.0 {
+            break;
+        }
+        let alpha = rz / pap;
+        for i in 0..n {
+            x[i] += alpha * p[i];
+            r[i] -= alpha * ap[i];
+        }
+        it += 1;
+        res = dot(&r, &r).sqrt() / b_norm;
+        if res <= tolerance {
+            break;
+        }
+        for i in 0..n {
+            z[i] = r[i] / diag[i];
+        }
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for i in 0..n {
+            p[i] = z[i] + beta * p[i];
+        }
+    }
+    CgReport {
+        iterations: it,
+        residual: res,
+        converged: res <= tolerance,
+    }
+}
+
+/// The linearised system of a network, `A = M + cx H + cv C`: masses, the springs' stiffness
+/// and damping blocks at the current positions, the anchors and the effect's per-particle
+/// rates.
+struct NetworkSystem<'a> {
+    net: &'a SpringNetwork,
+    present: &'a [bool],
+    m: &'a [f32],
+    blocks: Vec<(DMat3, DMat3)>,
+    k_iso: f64,
+    d_iso: f64,
+}
+
+impl<'a> NetworkSystem<'a> {
+    fn new(
+        net: &'a SpringNetwork,
+        present: &'a [bool],
+        m: &'a [f32],
+        x: &[Vec3],
+        k_iso: f32,
+        d_iso: f32,
+    ) -> Self {
+        let blocks = net
+            .springs()
+            .iter()
+            .map(|s| {
+                let (h, c) = pair_spring_jacobian(
+                    s.stiffness,
+                    s.rest_length,
+                    s.damping,
+                    x[s.a as usize] - x[s.b as usize],
+                );
+                (h.as_dmat3(), c.as_dmat3())
+            })
+            .collect();
+        Self {
+            net,
+            present,
+            m,
+            blocks,
+            k_iso: k_iso.into(),
+            d_iso: d_iso.into(),
+        }
+    }
+
+    fn live(&self, a: u32, b: u32) -> bool {
+        self.present[a as usize] && self.present[b as usize]
+    }
+
+    /// `out = S p` (stiffness, `-dF/dx`) when `stiff`, else `out = C p` (damping, `-dF/dv`).
+    fn jacobian(&self, p: &[DVec3], out: &mut [DVec3], stiff: bool) {
+        let iso = if stiff { self.k_iso } else { self.d_iso };
+        for (o, p) in out.iter_mut().zip(p) {
+            *o = iso * *p;
+        }
+        for (s, (h, c)) in self.net.springs().iter().zip(&self.blocks) {
+            if !self.live(s.a, s.b) {
+                continue;
+            }
+            let (a, b) = (s.a as usize, s.b as usize);
+            let j = if stiff { h } else { c };
+            let y = *j * (p[a] - p[b]);
+            out[a] += y;
+            out[b] -= y;
+        }
+        for anchor in self.net.anchors() {
+            let i = anchor.node as usize;
+            let k = if stiff {
+                anchor.stiffness
+            } else {
+                anchor.damping
+            };
+            out[i] += f64::from(k) * p[i];
+        }
+    }
+
+    /// `out = (M + cx S + cv C) p`.
+    fn apply(&self, cx: f64, cv: f64, p: &[DVec3], out: &mut [DVec3]) {
+        let mut tmp = vec![DVec3::ZERO; p.len()];
+        self.jacobian(p, out, true);
+        self.jacobian(p, &mut tmp, false);
+        for i in 0..p.len() {
+            let m = if self.present[i] {
+                f64::from(self.m[i])
+            } else {
+                1.0
+            };
+            out[i] = m * p[i] + cx * out[i] + cv * tmp[i];
+        }
+    }
+
+    /// The diagonal of `A` (traces / 3 of its blocks).
+    fn diagonal(&self, cx: f64, cv: f64) -> Vec<f64> {
+        let mut d: Vec<f64> = (0..self.m.len())
+            .map(|i| {
+                let m = if self.present[i] {
+                    f64::from(self.m[i])
+                } else {
+                    1.0
+                };
+                m + cx * self.k_iso + cv * self.d_iso
+            })
+            .collect();
+        let tr = |m: &DMat3| (m.x_axis.x + m.y_axis.y + m.z_axis.z) / 3.0;
+        for (s, (h, c)) in self.net.springs().iter().zip(&self.blocks) {
+            if !self.live(s.a, s.b) {
+                continue;
+            }
+            let add = cx * tr(h) + cv * tr(c);
+            d[s.a as usize] += add;
+            d[s.b as usize] += add;
+        }
+        for anchor in self.net.anchors() {
+            d[anchor.node as usize] +=
+                cx * f64::from(anchor.stiffness) + cv * f64::from(anchor.damping);
+        }
+        d
+    }
+}
+
+/// Node state gathered for one network.
+#[derive(Default)]
+pub struct NetworkBuffers {
+    x: Vec<Vec3>,
+    x0: Vec<Vec3>,
+    v: Vec<Vec3>,
+    f: Vec<Vec3>,
+    m: Vec<f32>,
+    sc: Vec<SolveScratch>,
+    last: Vec<f32>,
+    present: Vec<bool>,
+}
+
+type NodeQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static mut Position,
+        &'static mut PreviousPosition,
+        &'static mut Velocity,
+        &'static Force,
+        &'static Mass,
+        &'static mut SolveScratch,
+        &'static mut LastStep,
+    ),
+    With<SpringNode>,
+>;
+
+impl NetworkBuffers {
+    fn gather(&mut self, net: &SpringNetwork, nodes: &NodeQuery) {
+        let n = net.nodes().len();
+        self.x.clear();
+        self.x0.clear();
+        self.v.clear();
+        self.f.clear();
+        self.m.clear();
+        self.sc.clear();
+        self.last.clear();
+        self.present.clear();
+        for &node in net.nodes() {
+            if let Ok((x, x0, v, f, m, sc, last)) = nodes.get(node) {
+                self.x.push(x.0);
+                self.x0.push(x0.0);
+                self.v.push(v.0);
+                self.f.push(f.0);
+                self.m.push(m.0);
+                self.sc.push(*sc);
+                self.last.push(last.0);
+                self.present.push(true);
+            } else {
+                self.x.push(Vec3::ZERO);
+                self.x0.push(Vec3::ZERO);
+                self.v.push(Vec3::ZERO);
+                self.f.push(Vec3::ZERO);
+                self.m.push(1.0);
+                self.sc.push(SolveScratch::default());
+                self.last.push(0.0);
+                self.present.push(false);
+            }
+        }
+        debug_assert_eq!(self.x.len(), n);
+    }
+
+    fn scatter(&self, net: &SpringNetwork, nodes: &mut NodeQuery) {
+        for (i, &node) in net.nodes().iter().enumerate() {
+            if !self.present[i] {
+                continue;
+            }
+            if let Ok((mut x, mut x0, mut v, _, _, mut sc, mut last)) = nodes.get_mut(node) {
+                x.0 = self.x[i];
+                x0.0 = self.x0[i];
+                v.0 = self.v[i];
+                *sc = self.sc[i];
+                last.0 = self.last[i];
+            }
+        }
+    }
+}
+
+/// Integrate stage, built-in part for the particles of spring networks: one pass of the
+/// effect's method for each network, its nodes solved together (Newton with conjugate
+/// gradients). Explicit methods move the nodes one by one, exactly as free particles.
+pub fn integrate_spring_networks(
+    mut networks: Query<(&SpringNetwork, &EffectId, &mut NetworkSolve)>,
+    mut nodes: NodeQuery,
+    table: Res<EffectTable>,
+    passes: Res<IntegrationPasses>,
+    mut tallies: ResMut<PassTallies>,
+    mut buf: Local<NetworkBuffers>,
+) {
+    for (net, e, mut state) in &mut networks {
+        let Some(p) = table.params(*e) else { continue };
+        let Some(ep) = passes.effect(e.index()) else {
+            continue;
+        };
+        let status = ep.status;
+        if matches!(status, PassStatus::Idle | PassStatus::Done) {
+            continue;
+        }
+        if status == PassStatus::Iterating && state.iteration == SolveScratch::DONE {
+            continue;
+        }
+        buf.gather(net, &nodes);
+        let i = e.index();
+        if tallies.0.len() <= i {
+            tallies.0.resize(i + 1, Tally::default());
+        }
+        let tally = &mut tallies.0[i];
+        let dt = ep.dt;
+        let b = &mut *buf;
+        let form = match p.scheme {
+            Scheme::Solve(s) if !s.is_explicit() => s,
+            _ => {
+                // Explicit methods: node by node, as free particles.
+                let mut local = Tally::default();
+                for j in 0..b.x.len() {
+                    if b.present[j] {
+                        step_particle(
+                            p,
+                            status,
+                            dt,
+                            &mut b.x[j],
+                            &mut b.x0[j],
+                            &mut b.v[j],
+                            b.f[j],
+                            b.m[j],
+                            &mut b.sc[j],
+                            &mut b.last[j],
+                            &mut local,
+                        );
+                    }
+                }
+                state.iteration = if local.pending > 0 {
+                    0
+                } else {
+                    SolveScratch::DONE
+                };
+                if local.pending > 0 {
+                    tally.pending += 1;
+                }
+                b.scatter(net, &mut nodes);
+                continue;
+            }
+        };
+        let (k_iso, d_iso) = declared_rates(p);
+        let n = b.x.len();
+        // Solve A y = rhs over the network, linearised at the current positions.
+        let solve = |b: &NetworkBuffers, rhs: &[DVec3], y: &mut [DVec3], tally: &mut Tally| {
+            let (cx, cv) = coefficients(&form, dt, b.last.first().copied().unwrap_or(0.0));
+            let sys = NetworkSystem::new(net, &b.present, &b.m, &b.x, k_iso, d_iso);
+            let diag = sys.diagonal(cx.into(), cv.into());
+            let report = conjugate_gradient(
+                |p, out| sys.apply(cx.into(), cv.into(), p, out),
+                &diag,
+                rhs,
+                y,
+                p.solver.cg_tolerance.into(),
+                p.solver.cg_max_iterations,
+            );
+            tally.cg_solves += 1;
+            tally.cg_iterations += report.iterations;
+            tally.cg_residual = tally.cg_residual.max(report.residual as f32);
+            if !report.converged {
+                tally.cg_unconverged += 1;
+            }
+            report
+        };
+        match status {
+            PassStatus::Start => {
+                let mut dx = vec![DVec3::ZERO; n];
+                let mut dv = vec![DVec3::ZERO; n];
+                let mut xp = vec![Vec3::ZERO; n];
+                let mut vp = vec![Vec3::ZERO; n];
+                for j in 0..n {
+                    b.x0[j] = b.x[j];
+                    b.sc[j].v0 = b.v[j];
+                    b.sc[j].a0 = b.f[j] / b.m[j];
+                    b.sc[j].iteration = 0;
+                    (xp[j], vp[j]) = predict(&form, b.x0[j], b.sc[j].v0, b.sc[j].a0, dt);
+                    dx[j] = (xp[j] - b.x0[j]).as_dvec3();
+                    dv[j] = (vp[j] - b.sc[j].v0).as_dvec3();
+                }
+                // rhs = F0 - S (xp - x0) - C (vp - v0), linearised about the start state.
+                let sys = NetworkSystem::new(net, &b.present, &b.m, &b.x, k_iso, d_iso);
+                let mut sdx = vec![DVec3::ZERO; n];
+                let mut cdv = vec![DVec3::ZERO; n];
+                sys.jacobian(&dx, &mut sdx, true);
+                sys.jacobian(&dv, &mut cdv, false);
+                let rhs: Vec<DVec3> = (0..n)
+                    .map(|j| {
+                        if b.present[j] {
+                            b.f[j].as_dvec3() - sdx[j] - cdv[j]
+                        } else {
+                            DVec3::ZERO
+                        }
+                    })
+                    .collect();
+                drop(sys);
+                let mut a: Vec<DVec3> = b.sc.iter().map(|s| s.a0.as_dvec3()).collect();
+                solve(b, &rhs, &mut a, tally);
+                for j in 0..n {
+                    let (cx, cv) = coefficients(&form, dt, b.last[j]);
+                    b.sc[j].a = a[j].as_vec3();
+                    b.x[j] = xp[j] + cx * b.sc[j].a;
+                    b.v[j] = vp[j] + cv * b.sc[j].a;
+                }
+                state.iteration = 0;
+                tally.pending += 1;
+            }
+            PassStatus::Iterating => {
+                state.iteration += 1;
+                // Residuals, against the magnitude of the spring terms at each node.
+                let mut scale: Vec<f32> = (0..n)
+                    .map(|j| force_scale(p, b.x[j], b.v[j], b.m[j], b.f[j], b.sc[j].a))
+                    .collect();
+                for s in net.springs() {
+                    let (ia, ib) = (s.a as usize, s.b as usize);
+                    if !(b.present[ia] && b.present[ib]) {
+                        continue;
+                    }
+                    let f = pair_spring_force(
+                        s.stiffness,
+                        s.rest_length,
+                        s.damping,
+                        b.x[ia] - b.x[ib],
+                        b.v[ia] - b.v[ib],
+                    )
+                    .length();
+                    scale[ia] += f;
+                    scale[ib] += f;
+                }
+                for anchor in net.anchors() {
+                    let j = anchor.node as usize;
+                    scale[j] += anchor.stiffness * (b.x[j] - anchor.point).length()
+                        + anchor.damping * b.v[j].length();
+                }
+                let mut r = vec![DVec3::ZERO; n];
+                let mut rel = 0.0f32;
+                for j in 0..n {
+                    if !b.present[j] {
+                        continue;
+                    }
+                    let rj = b.f[j] - b.m[j] * b.sc[j].a;
+                    r[j] = rj.as_dvec3();
+                    if scale[j] > 0.0 {
+                        rel = rel.max(rj.length() / scale[j]);
+                    }
+                }
+                let converged = rel <= p.solver.tolerance;
+                if converged || state.iteration >= p.solver.max_iterations {
+                    if !converged {
+                        tally.unconverged += 1;
+                    }
+                    tally.residual = tally.residual.max(rel);
+                    tally.iterations = tally.iterations.max(state.iteration);
+                    state.residual = rel;
+                    for j in 0..n {
+                        if b.present[j] {
+                            finish(
+                                &form,
+                                &mut b.x[j],
+                                &mut b.v[j],
+                                b.x0[j],
+                                &mut b.sc[j],
+                                dt,
+                                &mut b.last[j],
+                            );
+                        }
+                    }
+                    state.iteration = SolveScratch::DONE;
+                } else {
+                    let mut da = vec![DVec3::ZERO; n];
+                    let report = solve(b, &r, &mut da, tally);
+                    state.cg_iterations = report.iterations;
+                    state.cg_residual = report.residual as f32;
+                    for (j, da) in da.iter().enumerate() {
+                        if !b.present[j] {
+                            continue;
+                        }
+                        let (cx, cv) = coefficients(&form, dt, b.last[j]);
+                        let (xp, vp) = predict(&form, b.x0[j], b.sc[j].v0, b.sc[j].a0, dt);
+                        b.sc[j].a += da.as_vec3();
+                        b.x[j] = xp + cx * b.sc[j].a;
+                        b.v[j] = vp + cv * b.sc[j].a;
+                    }
+                    tally.pending += 1;
+                }
+            }
+            PassStatus::Idle | PassStatus::Done => {}
+        }
+        b.scatter(net, &mut nodes);
+    }
+}
+
+/// Last system of the integrate stage: moves each effect to its next status from the pass's
+/// tallies, and records the solver counters in [`EffectTable`].
+pub fn finish_integrate_pass(
+    mut passes: ResMut<IntegrationPasses>,
+    mut tallies: ResMut<PassTallies>,
+    mut table: ResMut<EffectTable>,
+) {
+    passes.pass += 1;
+    let passes_pass = passes.pass;
+    for (i, ep) in passes.effects.iter_mut().enumerate() {
+        if matches!(ep.status, PassStatus::Idle | PassStatus::Done) {
+            continue;
+        }
+        let t = tallies.0.get(i).copied().unwrap_or_default();
+        ep.pending = t.pending;
+        ep.status = if t.pending > 0 {
+            PassStatus::Iterating
+        } else {
+            PassStatus::Done
+        };
+        if let Some(slot) = table.slot_mut(crate::EffectId(i as u32)) {
+            slot.stats.solver.record(&t, passes_pass);
+        }
+    }
+    tallies.0.iter_mut().for_each(|t| *t = Tally::default());
+}

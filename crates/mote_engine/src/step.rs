@@ -1,0 +1,154 @@
+//! The step driver: how one fixed step runs the stage schedule.
+//!
+//! The stage order is fixed; a step runs it in blocks, each a run of the schedule with a set of
+//! active stages ([`ActiveStages`]):
+//!
+//! ```text
+//! Emit                                     once
+//! plan substeps (per effect)
+//! for each substep:
+//!     ClearForces -> AccumulateForces -> Advect -> Integrate          first force pass
+//!     while an integrator needs forces at new iterates:
+//!         ClearForces -> AccumulateForces -> Advect -> Integrate      another pass
+//!     Collide
+//! Lifecycle                                once
+//! ```
+//!
+//! [`Simulation`](crate::Simulation) and [`MotePlugin`](crate::MotePlugin) both step through
+//! [`run_step`]; `run` runs the schedule once on the world.
+
+use bevy_ecs::prelude::*;
+
+use crate::components::{EffectId, Mass};
+use crate::effect::EffectTable;
+use crate::forces::SpringNetwork;
+use crate::integrate::{EffectPass, IntegrationPasses, StiffnessRates, Substeps};
+use crate::schedule::{ActiveStages, MoteSystems};
+use crate::simulation::SimClock;
+
+/// Most force passes in one substep: a guard against a system that keeps an effect iterating
+/// (the integrate stage itself stops at each effect's iteration cap).
+pub const MAX_PASSES: u32 = 10_000;
+
+fn set(world: &mut World, stages: ActiveStages) {
+    world.insert_resource(stages);
+}
+
+/// The stiffest rates of each spring network's effect, by Gershgorin bounds over its nodes'
+/// masses.
+pub fn network_rates(world: &mut World) -> Vec<(EffectId, StiffnessRates)> {
+    let mut q = world.query::<(&SpringNetwork, &EffectId)>();
+    let mut masses = world.query::<&Mass>();
+    let mut out = Vec::new();
+    for (net, e) in q.iter(world) {
+        let m: Vec<f32> = net
+            .nodes()
+            .iter()
+            .map(|&n| masses.get(world, n).map_or(0.0, |m| m.0))
+            .collect();
+        let (omega2, damping) = net.rate_bounds(&m);
+        out.push((*e, StiffnessRates { omega2, damping }));
+    }
+    out
+}
+
+/// Plans the step: each live effect's substeps and substep length. Returns the most substeps
+/// of any effect (at least 1).
+pub fn plan_step(world: &mut World) -> u32 {
+    let dt = world.resource::<SimClock>().dt;
+    let needs_networks = world
+        .resource::<EffectTable>()
+        .iter()
+        .any(|(_, s)| matches!(s.params.substeps, Substeps::Auto { .. }));
+    let networks = if needs_networks {
+        network_rates(world)
+    } else {
+        Vec::new()
+    };
+    let mut plans = Vec::new();
+    {
+        let mut table = world.resource_mut::<EffectTable>();
+        let bound = table.id_bound();
+        plans.resize(bound, EffectPass::default());
+        let ids: Vec<EffectId> = table.iter().map(|(id, _)| id).collect();
+        for id in ids {
+            let slot = table.slot_mut(id).expect("live effect");
+            let p = &slot.params;
+            let n = match p.substeps {
+                Substeps::Fixed(n) => n.max(1),
+                auto @ Substeps::Auto { .. } => {
+                    let rates = networks
+                        .iter()
+                        .filter(|(e, _)| *e == id)
+                        .fold(p.rates, |r, (_, n)| r.max(*n));
+                    let stable = slot.params.cached_stable_limit(rates);
+                    auto.count(dt, stable)
+                }
+            };
+            slot.stats.solver.substeps = n;
+            plans[id.index()] = EffectPass {
+                substeps: n,
+                dt: (dt / f64::from(n)) as f32,
+                ..EffectPass::default()
+            };
+        }
+    }
+    let most = plans.iter().map(|p| p.substeps).max().unwrap_or(1).max(1);
+    let mut passes = world.resource_mut::<IntegrationPasses>();
+    passes.effects = plans;
+    passes.substeps = most;
+    passes.substep = 0;
+    passes.pass = 0;
+    most
+}
+
+/// Runs force passes until no effect needs forces at new iterates.
+fn iterate(world: &mut World, run: &mut dyn FnMut(&mut World)) {
+    let mut passes = 0;
+    while world.resource::<IntegrationPasses>().needs_forces() && passes < MAX_PASSES {
+        set(world, ActiveStages::FORCES.with(MoteSystems::Integrate));
+        run(world);
+        passes += 1;
+    }
+}
+
+/// Runs one full step (every stage, with the force passes and substeps the effects need). The
+/// caller advances [`SimClock`] afterwards.
+pub fn run_step(world: &mut World, run: &mut dyn FnMut(&mut World)) {
+    set(world, ActiveStages::only(MoteSystems::Emit));
+    run(world);
+    let substeps = plan_step(world);
+    for s in 0..substeps {
+        world.resource_mut::<IntegrationPasses>().begin_substep(s);
+        set(world, ActiveStages::FORCES.with(MoteSystems::Integrate));
+        run(world);
+        iterate(world, run);
+        let last = s + 1 == substeps;
+        set(
+            world,
+            if last {
+                ActiveStages::only(MoteSystems::Collide).with(MoteSystems::Lifecycle)
+            } else {
+                ActiveStages::only(MoteSystems::Collide)
+            },
+        );
+        run(world);
+    }
+    set(world, ActiveStages::ALL);
+}
+
+/// Runs one stage for headless tests. The integrate stage runs its first pass on the forces
+/// already in the components and then the force passes its methods need; with substeps it
+/// integrates the first substep only.
+pub fn run_one_stage(world: &mut World, stage: MoteSystems, run: &mut dyn FnMut(&mut World)) {
+    if stage != MoteSystems::Emit {
+        plan_step(world);
+        world.resource_mut::<IntegrationPasses>().begin_substep(0);
+    }
+    set(world, ActiveStages::only(stage));
+    run(world);
+    if stage == MoteSystems::Integrate {
+        iterate(world, run);
+    }
+    set(world, ActiveStages::ALL);
+}
