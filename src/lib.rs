@@ -25,9 +25,10 @@ pub use mote_preset as preset;
 /// The names most programs need.
 pub mod prelude {
     pub use mote_engine::{
-        Age, ColliderSettings, EffectId, EffectSettings, EmitterSettings, FieldSettings, FieldTerm,
-        Force, ForceSettings, FrameReport, Integrator, Lifetime, Mass, MoteSystems, ParticleId,
-        Position, PreviousPosition, Shape, SimClock, Simulation, Span, StepConfig, Vec3, Velocity,
+        Age, Anchor, ColliderSettings, EffectId, EffectSettings, EmitterSettings, FieldSettings,
+        FieldTerm, Force, ForceSettings, FrameReport, Integrator, Lifetime, Mass, MoteSystems,
+        ParticleId, Position, PreviousPosition, Shape, SimClock, Simulation, SolverSettings, Span,
+        Spring, SpringNetwork, StepConfig, Substeps, Vec3, Velocity,
     };
     pub use mote_preset::{load_preset, parse_preset};
 }

@@ -115,6 +115,21 @@ fn finish(
     sc.iteration = SolveScratch::DONE;
 }
 
+/// Whether the Newton correction `da` moves the iterate by less than f32 can represent: two
+/// units in the last place of the position scale `x` (m) when the method is implicit in
+/// position (`cx > 0`; its velocity follows the position), else of the velocity scale `v`
+/// (m/s). The iterate is then as converged as the state's precision allows, whatever the
+/// residual (stiff springs turn position round-off into force round-off).
+#[inline]
+fn resolved_update(cx: f32, cv: f32, da: Vec3, x: f32, v: f32) -> bool {
+    let ulp2 = 2.0 * f32::EPSILON;
+    if cx > 0.0 {
+        cx * da.length() <= ulp2 * x + f32::MIN_POSITIVE
+    } else {
+        cv * da.length() <= ulp2 * v + f32::MIN_POSITIVE
+    }
+}
+
 /// One particle, one pass.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -176,18 +191,24 @@ fn step_particle(
             let r = f - m * sc.a;
             let scale = force_scale(p, *x, *v, m, f, sc.a);
             let rel = if scale > 0.0 { r.length() / scale } else { 0.0 };
+            let (k, d) = declared_rates(p);
+            let da = r / (m + cx * k + cv * d);
             let converged = rel <= p.solver.tolerance;
-            if converged || sc.iteration >= p.solver.max_iterations {
-                if !converged {
+            let resolved = resolved_update(cx, cv, da, x.length(), v.length());
+            if converged || resolved || sc.iteration >= p.solver.max_iterations {
+                if !converged && !resolved {
                     tally.unconverged += 1;
+                } else if !converged {
+                    sc.a += da;
+                    *x = xp + cx * sc.a;
+                    *v = vp + cv * sc.a;
                 }
                 tally.residual = tally.residual.max(rel);
                 tally.iterations = tally.iterations.max(sc.iteration);
                 finish(&s, x, v, *x0, sc, dt, last);
                 return;
             }
-            let (k, d) = declared_rates(p);
-            sc.a += r / (m + cx * k + cv * d);
+            sc.a += da;
             *x = xp + cx * sc.a;
             *v = vp + cv * sc.a;
             tally.pending += 1;
@@ -744,8 +765,36 @@ pub fn integrate_spring_networks(
                     }
                 }
                 let converged = rel <= p.solver.tolerance;
-                if converged || state.iteration >= p.solver.max_iterations {
-                    if !converged {
+                let mut da = vec![DVec3::ZERO; n];
+                let mut resolved = false;
+                if !converged {
+                    let report = solve(b, &r, &mut da, tally);
+                    state.cg_iterations = report.iterations;
+                    state.cg_residual = report.residual as f32;
+                    let (cx, cv) = coefficients(&form, dt, b.last.first().copied().unwrap_or(0.0));
+                    // Round-off of the largest coordinates reaches every node through the
+                    // springs, so the network's resolution is that of its largest state.
+                    let live = || (0..n).filter(|&j| b.present[j]);
+                    let x_scale = live().map(|j| b.x[j].length()).fold(0.0, f32::max);
+                    let v_scale = live().map(|j| b.v[j].length()).fold(0.0, f32::max);
+                    resolved =
+                        live().all(|j| resolved_update(cx, cv, da[j].as_vec3(), x_scale, v_scale));
+                }
+                let stop = converged || resolved || state.iteration >= p.solver.max_iterations;
+                if !converged && (resolved || !stop) {
+                    for (j, da) in da.iter().enumerate() {
+                        if !b.present[j] {
+                            continue;
+                        }
+                        let (cx, cv) = coefficients(&form, dt, b.last[j]);
+                        let (xp, vp) = predict(&form, b.x0[j], b.sc[j].v0, b.sc[j].a0, dt);
+                        b.sc[j].a += da.as_vec3();
+                        b.x[j] = xp + cx * b.sc[j].a;
+                        b.v[j] = vp + cv * b.sc[j].a;
+                    }
+                }
+                if stop {
+                    if !converged && !resolved {
                         tally.unconverged += 1;
                     }
                     tally.residual = tally.residual.max(rel);
@@ -766,20 +815,6 @@ pub fn integrate_spring_networks(
                     }
                     state.iteration = SolveScratch::DONE;
                 } else {
-                    let mut da = vec![DVec3::ZERO; n];
-                    let report = solve(b, &r, &mut da, tally);
-                    state.cg_iterations = report.iterations;
-                    state.cg_residual = report.residual as f32;
-                    for (j, da) in da.iter().enumerate() {
-                        if !b.present[j] {
-                            continue;
-                        }
-                        let (cx, cv) = coefficients(&form, dt, b.last[j]);
-                        let (xp, vp) = predict(&form, b.x0[j], b.sc[j].v0, b.sc[j].a0, dt);
-                        b.sc[j].a += da.as_vec3();
-                        b.x[j] = xp + cx * b.sc[j].a;
-                        b.v[j] = vp + cv * b.sc[j].a;
-                    }
                     tally.pending += 1;
                 }
             }
