@@ -15,43 +15,84 @@ use glam::Vec3;
 use mote_engine::effect::EffectParams;
 use mote_engine::integrate::{ExplicitMethod, Scheme};
 use mote_engine::{
-    EffectSettings, Force, Mass, ParticleBundle, ParticleId, Position, Simulation, StepConfig,
-    Velocity, integrate, lifecycle,
+    Anchor, EffectSettings, Force, ForceSettings, Integrator, Mass, ParticleBundle, ParticleId,
+    Position, Simulation, Spring, SpringNetwork, StepConfig, Velocity, integrate, lifecycle,
 };
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 /// A benchmark scene.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Scenario {
     /// The fountain's pipeline: gravity, drag, constant + 2-octave Perlin wind, symplectic
     /// Euler, ground with restitution and dry friction, lifecycle.
     Fountain,
     /// The same without the noise field: gravity, drag, symplectic Euler, ground, lifecycle.
     FountainNoiseless,
+    /// Gravity and drag only (no field, no collider), stepped by the given integrator: the
+    /// cost of each method, its extra force passes included.
+    Drag(Integrator),
+}
+
+macro_rules! drag_scenarios {
+    ($($i:expr),* $(,)?) => {
+        [Scenario::Fountain, Scenario::FountainNoiseless, $(Scenario::Drag($i)),*]
+    };
 }
 
 impl Scenario {
-    /// Every scene.
-    pub const ALL: [Scenario; 2] = [Scenario::Fountain, Scenario::FountainNoiseless];
+    /// Every scene: the two fountains, then the drag scene for every integrator.
+    pub const ALL: [Scenario; 2 + Integrator::ALL.len()] = drag_scenarios!(
+        Integrator::ALL[0],
+        Integrator::ALL[1],
+        Integrator::ALL[2],
+        Integrator::ALL[3],
+        Integrator::ALL[4],
+        Integrator::ALL[5],
+        Integrator::ALL[6],
+        Integrator::ALL[7],
+        Integrator::ALL[8],
+        Integrator::ALL[9],
+        Integrator::ALL[10],
+    );
 
-    /// Name used in reports.
+    /// Name used in reports (`drag_<method>` for the drag scenes).
     #[must_use]
     pub fn name(self) -> &'static str {
         match self {
             Scenario::Fountain => "fountain",
             Scenario::FountainNoiseless => "fountain_noiseless",
+            Scenario::Drag(i) => match i {
+                Integrator::ForwardEuler => "drag_forward_euler",
+                Integrator::SymplecticEuler => "drag_symplectic_euler",
+                Integrator::SymplecticEulerPositionFirst => "drag_symplectic_euler_position_first",
+                Integrator::StaggeredSymplecticEuler => "drag_staggered_symplectic_euler",
+                Integrator::StaggeredImplicitVelocity => "drag_staggered_implicit_velocity",
+                Integrator::ImplicitVelocity => "drag_implicit_velocity",
+                Integrator::CentralDifferencing => "drag_central_differencing",
+                Integrator::Trapezoidal => "drag_trapezoidal",
+                Integrator::Newmark { .. } => "drag_newmark",
+                Integrator::BackwardEuler => "drag_backward_euler",
+                Integrator::ImplicitCompromise => "drag_implicit_compromise",
+            },
         }
     }
 
-    /// The scene's effect settings: the fountain without emitters, sized for `n` particles.
+    /// The scene's effect settings: the fountain without emitters, sized for `n` particles;
+    /// for the drag scenes its gravity and drag with the scene's integrator.
     #[must_use]
     pub fn settings(self, n: usize) -> EffectSettings {
         let mut s = mote_preset::fountain();
         s.emitters.clear();
         s.capacity = u32::try_from(n).unwrap_or(u32::MAX);
-        if self == Scenario::FountainNoiseless {
-            s.fields.clear();
+        match self {
+            Scenario::Fountain => {}
+            Scenario::FountainNoiseless => s.fields.clear(),
+            Scenario::Drag(integrator) => {
+                s.fields.clear();
+                s.colliders.clear();
+                s.integrator = integrator;
+            }
         }
         s
     }
@@ -286,5 +327,132 @@ pub fn measure(scenario: Scenario, n: usize, parallel: bool, steps: usize) -> Be
         mote_ns_per_particle_step: mote,
         baseline_ns_per_particle_step: baseline,
         ratio: mote / baseline,
+    }
+}
+
+/// One spring-grid benchmark result.
+#[derive(Clone, Debug, Serialize)]
+pub struct GridRecord {
+    /// Integrator.
+    pub method: String,
+    /// Nodes (particles).
+    pub nodes: usize,
+    /// Springs.
+    pub springs: usize,
+    /// Wall time of one step (ms).
+    pub ms_per_step: f64,
+    /// Newton iterations per step (force passes after the first), on average.
+    pub newton_iterations_per_step: f64,
+    /// Conjugate-gradient iterations per step, on average.
+    pub cg_iterations_per_step: f64,
+    /// Steps accepted without converging.
+    pub unconverged: u64,
+}
+
+/// A `side x side` cloth-like grid of mass-1/side^2 kg particles in the `y = 0` plane,
+/// 1 m across, joined by structural (rest-length) springs along rows and columns and shear
+/// springs along the diagonals, its two far corners anchored, under gravity, stepped by
+/// `integrator` at 1/60 s. Spring stiffness is chosen so that `K/m` is about 1e6 1/s^2: too
+/// stiff for the explicit methods at 1/60 s, which is what the implicit solve is for.
+#[must_use]
+pub fn spring_grid(integrator: Integrator, side: usize) -> (Simulation, mote_engine::EffectId) {
+    let settings = EffectSettings {
+        name: "spring grid".into(),
+        integrator,
+        forces: vec![ForceSettings::Gravity(Vec3::new(0.0, -9.81, 0.0))],
+        ..EffectSettings::default()
+    };
+    let mut sim = Simulation::new(StepConfig::default()).expect("1/60 s is a valid dt");
+    let (_, effect) = sim.spawn_effect(settings).expect("valid settings");
+    sim.run_stage(mote_engine::MoteSystems::Emit);
+    let side = side.max(2);
+    let h = 1.0 / (side - 1) as f32;
+    let m = 1.0 / (side * side) as f32;
+    let nodes: Vec<_> = (0..side * side)
+        .map(|i| {
+            let x = Vec3::new((i % side) as f32 * h, 0.0, (i / side) as f32 * h);
+            sim.world_mut()
+                .spawn(ParticleBundle::new(
+                    ParticleId(i as u64),
+                    effect,
+                    x,
+                    Vec3::ZERO,
+                    m,
+                    BENCH_LIFETIME,
+                ))
+                .id()
+        })
+        .collect();
+    // Axial stiffness K/L per spring with K/(L m) = 1e6.
+    let k = 1.0e6 * m * h;
+    let mut springs = Vec::new();
+    let idx = |r: usize, c: usize| (r * side + c) as u32;
+    for r in 0..side {
+        for c in 0..side {
+            let mut join = |r2: usize, c2: usize, len: f32| {
+                springs.push(Spring {
+                    a: idx(r, c),
+                    b: idx(r2, c2),
+                    stiffness: k * len / h,
+                    rest_length: len,
+                    damping: 0.1 * m * 60.0,
+                });
+            };
+            if c + 1 < side {
+                join(r, c + 1, h);
+            }
+            if r + 1 < side {
+                join(r + 1, c, h);
+            }
+            if r + 1 < side && c + 1 < side {
+                join(r + 1, c + 1, h * std::f32::consts::SQRT_2);
+            }
+        }
+    }
+    let corner = |i: u32| Anchor {
+        node: i,
+        point: Vec3::new(
+            (i as usize % side) as f32 * h,
+            0.0,
+            (i as usize / side) as f32 * h,
+        ),
+        stiffness: 1.0e6 * m,
+        damping: 0.0,
+    };
+    let anchors = vec![corner(idx(side - 1, 0)), corner(idx(side - 1, side - 1))];
+    let network = SpringNetwork::new(nodes, springs, anchors).expect("valid grid");
+    mote_engine::attach_spring_network(sim.world_mut(), effect, network).expect("grid nodes");
+    (sim, effect)
+}
+
+/// Times `steps` steps of [`spring_grid`] after 2 warm-up steps.
+#[must_use]
+pub fn measure_spring_grid(integrator: Integrator, side: usize, steps: usize) -> GridRecord {
+    let (mut sim, effect) = spring_grid(integrator, side);
+    let springs = {
+        let w = sim.world_mut();
+        let mut q = w.query::<&SpringNetwork>();
+        q.iter(w).map(|n| n.springs().len()).sum()
+    };
+    for _ in 0..2 {
+        sim.step();
+    }
+    let before = sim.effect_stats(effect).unwrap_or_default().solver;
+    let steps = steps.max(1);
+    let start = Instant::now();
+    for _ in 0..steps {
+        sim.step();
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let after = sim.effect_stats(effect).unwrap_or_default().solver;
+    let per = |a: u64, b: u64| (a - b) as f64 / steps as f64;
+    GridRecord {
+        method: integrator.name(),
+        nodes: side * side,
+        springs,
+        ms_per_step: elapsed * 1e3 / steps as f64,
+        newton_iterations_per_step: per(after.extra_force_passes, before.extra_force_passes),
+        cg_iterations_per_step: per(after.cg_iterations, before.cg_iterations),
+        unconverged: after.unconverged - before.unconverged,
     }
 }

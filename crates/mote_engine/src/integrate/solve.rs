@@ -115,14 +115,22 @@ fn finish(
     sc.iteration = SolveScratch::DONE;
 }
 
-/// Whether the Newton correction `da` moves the iterate by less than f32 can represent: two
-/// units in the last place of the position scale `x` (m) when the method is implicit in
-/// position (`cx > 0`; its velocity follows the position), else of the velocity scale `v`
-/// (m/s). The iterate is then as converged as the state's precision allows, whatever the
-/// residual (stiff springs turn position round-off into force round-off).
+/// A network's Newton residual at a node counts as converged below `tolerance * scale` plus
+/// this many times the round-off floor of evaluating its forces.
+pub const FLOOR_FACTOR: f32 = 4.0;
+
+/// Units in the last place of the state below which a Newton correction is round-off.
+pub const RESOLUTION_ULPS: f32 = 8.0;
+
+/// Whether the Newton correction `da` moves the iterate by less than f32 resolves:
+/// [`RESOLUTION_ULPS`] units in the last place of the position scale `x` (m) when the method
+/// is implicit in position (`cx > 0`; its velocity follows the position), else of the velocity
+/// scale `v` (m/s). The iterate is then as converged as the state's precision allows, whatever
+/// the residual: stiff springs turn the round-off of positions into force round-off, and a
+/// node feels that of each of its springs (a grid node has up to 8).
 #[inline]
 fn resolved_update(cx: f32, cv: f32, da: Vec3, x: f32, v: f32) -> bool {
-    let ulp2 = 2.0 * f32::EPSILON;
+    let ulp2 = RESOLUTION_ULPS * f32::EPSILON;
     if cx > 0.0 {
         cx * da.length() <= ulp2 * x + f32::MIN_POSITIVE
     } else {
@@ -472,19 +480,36 @@ impl<'a> NetworkSystem<'a> {
         }
     }
 
-    /// `out = (M + cx S + cv C) p`.
-    fn apply(&self, cx: f64, cv: f64, p: &[DVec3], out: &mut [DVec3]) {
-        let mut tmp = vec![DVec3::ZERO; p.len()];
-        self.jacobian(p, out, true);
-        self.jacobian(p, &mut tmp, false);
-        for i in 0..p.len() {
+    /// `out = (M + cx S + cv C) p`, with each spring's blocks combined once per solve
+    /// ([`NetworkSystem::combined`]).
+    fn apply(&self, combined: &[DMat3], cx: f64, cv: f64, p: &[DVec3], out: &mut [DVec3]) {
+        let iso = cx * self.k_iso + cv * self.d_iso;
+        for (i, (o, p)) in out.iter_mut().zip(p).enumerate() {
             let m = if self.present[i] {
                 f64::from(self.m[i])
             } else {
                 1.0
             };
-            out[i] = m * p[i] + cx * out[i] + cv * tmp[i];
+            *o = (m + iso) * *p;
         }
+        for (s, j) in self.net.springs().iter().zip(combined) {
+            if !self.live(s.a, s.b) {
+                continue;
+            }
+            let (a, b) = (s.a as usize, s.b as usize);
+            let y = *j * (p[a] - p[b]);
+            out[a] += y;
+            out[b] -= y;
+        }
+        for anchor in self.net.anchors() {
+            let i = anchor.node as usize;
+            out[i] += (cx * f64::from(anchor.stiffness) + cv * f64::from(anchor.damping)) * p[i];
+        }
+    }
+
+    /// Each spring's `cx H + cv C`.
+    fn combined(&self, cx: f64, cv: f64) -> Vec<DMat3> {
+        self.blocks.iter().map(|(h, c)| *h * cx + *c * cv).collect()
     }
 
     /// The diagonal of `A` (traces / 3 of its blocks).
@@ -667,8 +692,9 @@ pub fn integrate_spring_networks(
             let (cx, cv) = coefficients(&form, dt, b.last.first().copied().unwrap_or(0.0));
             let sys = NetworkSystem::new(net, &b.present, &b.m, &b.x, k_iso, d_iso);
             let diag = sys.diagonal(cx.into(), cv.into());
+            let combined = sys.combined(cx.into(), cv.into());
             let report = conjugate_gradient(
-                |p, out| sys.apply(cx.into(), cv.into(), p, out),
+                |p, out| sys.apply(&combined, cx.into(), cv.into(), p, out),
                 &diag,
                 rhs,
                 y,
@@ -727,10 +753,13 @@ pub fn integrate_spring_networks(
             }
             PassStatus::Iterating => {
                 state.iteration += 1;
-                // Residuals, against the magnitude of the spring terms at each node.
+                // Residuals, against the magnitude of the spring terms at each node, and the
+                // round-off floor of evaluating them: a spring's force carries the error of
+                // its ends' coordinates times its axial stiffness.
                 let mut scale: Vec<f32> = (0..n)
                     .map(|j| force_scale(p, b.x[j], b.v[j], b.m[j], b.f[j], b.sc[j].a))
                     .collect();
+                let mut floor: Vec<f32> = scale.iter().map(|s| f32::EPSILON * s).collect();
                 for s in net.springs() {
                     let (ia, ib) = (s.a as usize, s.b as usize);
                     if !(b.present[ia] && b.present[ib]) {
@@ -744,16 +773,32 @@ pub fn integrate_spring_networks(
                         b.v[ia] - b.v[ib],
                     )
                     .length();
+                    let axial = if s.rest_length > 0.0 {
+                        s.stiffness / s.rest_length
+                    } else {
+                        s.stiffness
+                    };
+                    let noise = f32::EPSILON
+                        * (axial * (b.x[ia].length() + b.x[ib].length())
+                            + s.damping * (b.v[ia].length() + b.v[ib].length())
+                            + f);
                     scale[ia] += f;
                     scale[ib] += f;
+                    floor[ia] += noise;
+                    floor[ib] += noise;
                 }
                 for anchor in net.anchors() {
                     let j = anchor.node as usize;
-                    scale[j] += anchor.stiffness * (b.x[j] - anchor.point).length()
+                    let f = anchor.stiffness * (b.x[j] - anchor.point).length()
                         + anchor.damping * b.v[j].length();
+                    scale[j] += f;
+                    floor[j] += f32::EPSILON
+                        * (anchor.stiffness * (b.x[j].length() + anchor.point.length())
+                            + anchor.damping * b.v[j].length());
                 }
                 let mut r = vec![DVec3::ZERO; n];
                 let mut rel = 0.0f32;
+                let mut at_floor = true;
                 for j in 0..n {
                     if !b.present[j] {
                         continue;
@@ -763,8 +808,10 @@ pub fn integrate_spring_networks(
                     if scale[j] > 0.0 {
                         rel = rel.max(rj.length() / scale[j]);
                     }
+                    at_floor &=
+                        rj.length() <= p.solver.tolerance * scale[j] + FLOOR_FACTOR * floor[j];
                 }
-                let converged = rel <= p.solver.tolerance;
+                let converged = rel <= p.solver.tolerance || at_floor;
                 let mut da = vec![DVec3::ZERO; n];
                 let mut resolved = false;
                 if !converged {
