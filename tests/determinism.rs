@@ -31,3 +31,65 @@ fn same_state_on_one_thread_and_on_the_pool() {
     assert_eq!(serial, parallel, "serial vs {threads}-thread pool");
     assert_eq!(parallel, fountain_hash(true, 240), "repeat");
 }
+
+/// 20000 particles (enough for the pool to split each table) on the gather preset's stiff
+/// spring, stepped by an implicit method (Newton passes) and with substeps.
+fn implicit_hash(parallel: bool, integrator: Integrator, substeps: mote::Substeps) -> u64 {
+    let mut settings =
+        mote::preset::parse_preset(include_str!("../assets/presets/gather.ron"), "gather.ron")
+            .unwrap();
+    settings.emitters.clear();
+    settings.capacity = 20_000;
+    settings.integrator = integrator;
+    settings.substeps = substeps;
+    let mut sim = Simulation::new(StepConfig {
+        dt: settings.dt,
+        max_steps_per_frame: 8,
+    })
+    .unwrap();
+    sim.set_parallel(parallel);
+    let (_, id) = sim.spawn_effect(settings).unwrap();
+    sim.run_stage(MoteSystems::Emit);
+    sim.world_mut().spawn_batch((0..20_000u64).map(move |i| {
+        let t = i as f32 * 0.618;
+        let x = Vec3::new(t.sin(), 1.5 + (1.3 * t).cos(), (0.7 * t).sin());
+        let v = Vec3::new((2.1 * t).cos(), (0.3 * t).sin(), t.cos()) * 5.0;
+        mote::ParticleBundle::new(
+            ParticleId(i),
+            id,
+            x,
+            v,
+            0.01 + 0.01 * (t.sin() * 0.5 + 0.5),
+            1e9,
+        )
+    }));
+    for _ in 0..30 {
+        sim.step();
+    }
+    state_hash(sim.world_mut())
+}
+
+#[test]
+fn implicit_and_substepped_methods_are_deterministic_across_threads() {
+    mote::parallel::init_compute_pool();
+    for (integrator, substeps) in [
+        (Integrator::BackwardEuler, mote::Substeps::Fixed(1)),
+        (
+            Integrator::StaggeredImplicitVelocity,
+            mote::Substeps::Fixed(1),
+        ),
+        (
+            Integrator::SymplecticEuler,
+            mote::Substeps::Auto {
+                max: 8,
+                safety: 0.9,
+            },
+        ),
+    ] {
+        assert_eq!(
+            implicit_hash(false, integrator, substeps),
+            implicit_hash(true, integrator, substeps),
+            "{integrator:?} {substeps:?}"
+        );
+    }
+}
