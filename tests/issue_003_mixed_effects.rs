@@ -142,3 +142,31 @@ fn hot_reload_changes_the_integrator() {
     // The trapezoidal rule solves each step: one verifying pass per step at least.
     assert!(sim.effect_stats(id).unwrap().solver.extra_force_passes >= 10);
 }
+
+#[test]
+fn with_substeps_previous_position_is_the_start_of_the_whole_step() {
+    // Render interpolation lerps PreviousPosition -> Position over one step.
+    let mut sim = Simulation::new(StepConfig::default()).unwrap();
+    let (_, id) = sim
+        .spawn_effect(settings(Integrator::BackwardEuler, Substeps::Fixed(4)))
+        .unwrap();
+    sim.run_stage(MoteSystems::Emit);
+    let e = sim
+        .world_mut()
+        .spawn(ParticleBundle::new(
+            ParticleId(0),
+            id,
+            Vec3::new(0.5, 1.2, 0.0),
+            Vec3::new(0.0, 0.0, 2.0),
+            0.5,
+            1e9,
+        ))
+        .id();
+    for _ in 0..5 {
+        let before = sim.world().get::<Position>(e).unwrap().0;
+        sim.step();
+        let prev = sim.world().get::<mote::PreviousPosition>(e).unwrap().0;
+        assert_eq!(prev, before);
+        assert_ne!(sim.world().get::<Position>(e).unwrap().0, before);
+    }
+}

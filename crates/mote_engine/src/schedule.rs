@@ -176,7 +176,12 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     );
 
     // Collide: planes, restitution and dry friction.
-    schedule.add_systems(collide::collide_particles.in_set(MoteSystems::Collide));
+    // With substeps, the last one then restores the step's start in PreviousPosition.
+    schedule.add_systems(
+        (collide::collide_particles, integrate::restore_step_start)
+            .chain()
+            .in_set(MoteSystems::Collide),
+    );
 
     // Lifecycle: age, kill, remove non-finite, cull to capacity.
     schedule.add_systems(lifecycle::lifecycle.in_set(MoteSystems::Lifecycle));

@@ -63,7 +63,7 @@ pub use passes::{EffectPass, IntegrationPasses, PassStatus};
 pub use scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 pub use solve::{
     CgReport, NetworkSolve, PassTallies, conjugate_gradient, finish_integrate_pass,
-    integrate_particles, integrate_spring_networks,
+    integrate_particles, integrate_spring_networks, restore_step_start,
 };
 pub use staggered::{kick_length, staggered_symplectic_euler, synchronized_velocity};
 
@@ -341,6 +341,8 @@ pub struct SolveScratch {
     pub a: Vec3,
     /// Newton iterations done this (sub)step; [`SolveScratch::DONE`] once finished.
     pub iteration: u32,
+    /// Position at the start of the whole step (m), kept across substeps.
+    pub x_step: Vec3,
 }
 
 impl SolveScratch {

@@ -144,6 +144,7 @@ fn resolved_update(cx: f32, cv: f32, da: Vec3, x: f32, v: f32) -> bool {
 fn step_particle(
     p: &EffectParams,
     status: PassStatus,
+    first_substep: bool,
     dt: f32,
     x: &mut Vec3,
     x0: &mut Vec3,
@@ -157,6 +158,9 @@ fn step_particle(
     match (status, p.scheme) {
         (PassStatus::Start, Scheme::Explicit(method)) => {
             *x0 = *x;
+            if first_substep {
+                sc.x_step = *x;
+            }
             let a = f / m;
             (*x, *v) = match method {
                 ExplicitMethod::ForwardEuler => forward_euler(*x, *v, a, dt),
@@ -170,6 +174,9 @@ fn step_particle(
         }
         (PassStatus::Start, Scheme::Solve(s)) => {
             *x0 = *x;
+            if first_substep {
+                sc.x_step = *x;
+            }
             sc.v0 = *v;
             sc.a0 = f / m;
             sc.iteration = 0;
@@ -250,6 +257,7 @@ pub fn integrate_particles(
 ) {
     let table = &*table;
     let passes = &*passes;
+    let first_substep = passes.substep == 0;
     let total = Mutex::new(std::mem::take(&mut tallies.0));
     for_each_table!(q, |(
         mut xs,
@@ -294,6 +302,7 @@ pub fn integrate_particles(
                     step_particle(
                         p,
                         ep.status,
+                        first_substep,
                         ep.dt,
                         &mut x.0,
                         &mut x0.0,
@@ -637,6 +646,7 @@ pub fn integrate_spring_networks(
             continue;
         };
         let status = ep.status;
+        let first_substep = passes.substep == 0;
         if matches!(status, PassStatus::Idle | PassStatus::Done) {
             continue;
         }
@@ -661,6 +671,7 @@ pub fn integrate_spring_networks(
                         step_particle(
                             p,
                             status,
+                            first_substep,
                             dt,
                             &mut b.x[j],
                             &mut b.x0[j],
@@ -717,6 +728,9 @@ pub fn integrate_spring_networks(
                 let mut vp = vec![Vec3::ZERO; n];
                 for j in 0..n {
                     b.x0[j] = b.x[j];
+                    if first_substep {
+                        b.sc[j].x_step = b.x[j];
+                    }
                     b.sc[j].v0 = b.v[j];
                     b.sc[j].a0 = b.f[j] / b.m[j];
                     b.sc[j].iteration = 0;
@@ -896,4 +910,32 @@ pub fn finish_integrate_pass(
         }
     }
     tallies.0.iter_mut().for_each(|t| *t = Tally::default());
+}
+
+/// Collide stage, last built-in system: after the last substep of an effect that runs several,
+/// puts the step's start position back into [`PreviousPosition`] (each substep moved it to its
+/// own start), so that between steps it is `x(t)` of the whole step, what render
+/// interpolation with [`FrameReport::alpha`](crate::FrameReport::alpha) needs.
+pub fn restore_step_start(
+    mut q: Query<(&mut PreviousPosition, &SolveScratch, &EffectId)>,
+    passes: Res<IntegrationPasses>,
+) {
+    let last = |e: &EffectId| {
+        passes
+            .effect(e.index())
+            .is_some_and(|ep| ep.substeps > 1 && passes.substep + 1 == ep.substeps)
+    };
+    if !passes
+        .effects
+        .iter()
+        .enumerate()
+        .any(|(i, _)| last(&EffectId(i as u32)))
+    {
+        return;
+    }
+    for (mut prev, sc, e) in &mut q {
+        if last(e) {
+            prev.0 = sc.x_step;
+        }
+    }
 }
