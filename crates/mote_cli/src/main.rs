@@ -1,6 +1,6 @@
-//! The `mote` command line: run, validate and benchmark presets.
+//! The `mote` command line: run, validate and benchmark presets; lab experiments.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -56,6 +56,38 @@ enum Command {
         #[arg(long)]
         scenario: Option<String>,
     },
+    /// Experiments on the engine's numerics.
+    Lab {
+        #[command(subcommand)]
+        experiment: LabCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum LabCommand {
+    /// Run every integrator on the notes' test problems; plot and measure them against theory.
+    ///
+    /// Each method runs through the engine (one particle of mass 1 per run) on constant
+    /// acceleration, a spring and a damper. The PNG shows position against time per method
+    /// beside the exact answer; the table (or `--json`) gives what each measures: observed
+    /// order on a damped spring, amplitude factor per step on the spring at w = dt sqrt(K/m) =
+    /// 0.5, decay factor per step on the damper at d = dt D/m = 0.5, bounded or not at w = 1.99
+    /// and 2.01, and the position error after 50 steps of constant acceleration, each beside
+    /// its theoretical value.
+    Integrators {
+        /// Time step (s), in [0.0001, 1]. The default 0.1 gives w = 0.5 on the plot's spring
+        /// (K = 25) and d = 0.5 on its damper (D = 5); the constant-acceleration error is taken
+        /// after 50 steps of it. The observed order uses its own fixed steps.
+        #[arg(long, default_value_t = mote_lab::DEFAULT_DT, allow_negative_numbers = true)]
+        dt: f64,
+        /// Where to write the plot (always PNG).
+        #[arg(long, value_name = "FILE.png", default_value = "lab_integrators.png")]
+        out: PathBuf,
+        /// Print a JSON array, one object per method, instead of the table (the plot is still
+        /// written; its path goes to stderr).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -74,7 +106,39 @@ fn main() -> ExitCode {
             steps,
             scenario,
         } => bench(json, particles, steps, scenario.as_deref()),
+        Command::Lab {
+            experiment: LabCommand::Integrators { dt, out, json },
+        } => lab_integrators(dt, &out, json),
     }
+}
+
+fn lab_integrators(dt: f64, out: &Path, json: bool) -> ExitCode {
+    match try_lab_integrators(dt, out, json) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn try_lab_integrators(dt: f64, out: &Path, json: bool) -> Result<(), String> {
+    let lab = |e: mote_lab::LabError| match e {
+        mote_lab::LabError::InvalidDt(_) => format!("--dt: {e}"),
+        other => other.to_string(),
+    };
+    mote_lab::integrators::check_dt(dt).map_err(lab)?;
+    let reports = mote_lab::measure_all(dt).map_err(lab)?;
+    mote_lab::write_plot(out, dt).map_err(lab)?;
+    if json {
+        let text = serde_json::to_string_pretty(&reports).map_err(|e| e.to_string())?;
+        println!("{text}");
+        eprintln!("plot written to {}", out.display());
+    } else {
+        print!("{}", mote_lab::table(&reports));
+        println!("plot written to {}", out.display());
+    }
+    Ok(())
 }
 
 #[derive(Debug, thiserror::Error)]

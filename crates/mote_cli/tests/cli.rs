@@ -1,7 +1,9 @@
 //! Command-line contract: `mote run` with no arguments simulates the built-in fountain and
 //! exits 0; `--dump` writes the CSV header `step,time,id,x,y,z,vx,vy,vz,mass,age` with rows
 //! ordered by step then id; `mote validate` prints `ok` per valid file, names line:col for a
-//! broken one and exits 1, and exits 2 on a usage error.
+//! broken one and exits 1, and exits 2 on a usage error; `mote lab integrators` prints every
+//! method's measurements (a JSON array with `--json`), writes a PNG plot, and refuses a bad
+//! `--dt` with exit 1.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -140,4 +142,159 @@ fn run_on_a_missing_or_broken_file_fails_cleanly() {
     let out = mote(&["run", "--seconds=-1"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds"));
+}
+
+/// The seven keys every method's object of `mote lab integrators --json` has.
+const LAB_KEYS: [&str; 7] = [
+    "method",
+    "order",
+    "spring_factor",
+    "damper_factor",
+    "bounded_w199",
+    "bounded_w201",
+    "const_accel_error",
+];
+
+fn is_png(bytes: &[u8]) -> Option<(u32, u32)> {
+    // Signature, then the IHDR chunk: length 13, type, width, height (big-endian).
+    if bytes.len() < 33 || &bytes[..8] != b"\x89PNG\r\n\x1a\n" || &bytes[12..16] != b"IHDR" {
+        return None;
+    }
+    let be = |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    Some((be(16), be(20)))
+}
+
+#[test]
+fn lab_integrators_json_has_every_method_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("plot.png");
+    let out = mote(&[
+        "lab",
+        "integrators",
+        "--json",
+        "--out",
+        &png.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let reports: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("stdout is one JSON document");
+    let reports = reports.as_array().expect("a JSON array");
+    let names: Vec<String> = mote_engine::Integrator::ALL
+        .iter()
+        .map(|m| m.name())
+        .collect();
+    assert_eq!(reports.len(), names.len());
+    for (r, name) in reports.iter().zip(&names) {
+        for key in LAB_KEYS {
+            assert!(r.get(key).is_some(), "{name}: no {key} in {r}");
+        }
+        assert_eq!(r["method"].as_str(), Some(name.as_str()));
+        for key in [
+            "order",
+            "spring_factor",
+            "damper_factor",
+            "const_accel_error",
+        ] {
+            assert!(
+                r[key].as_f64().is_some_and(f64::is_finite),
+                "{name}: {key} = {}",
+                r[key]
+            );
+        }
+        for key in ["bounded_w199", "bounded_w201"] {
+            assert!(r[key].is_boolean(), "{name}: {key} = {}", r[key]);
+        }
+    }
+    // A few facts of the notes, as measured.
+    let get = |name: &str| {
+        reports
+            .iter()
+            .find(|r| r["method"] == name)
+            .unwrap_or_else(|| panic!("{name} missing"))
+    };
+    let trapezoidal = get("Trapezoidal");
+    assert!((trapezoidal["order"].as_f64().unwrap() - 2.0).abs() < 0.1);
+    assert_eq!(trapezoidal["bounded_w201"], true);
+    let symplectic = get("SymplecticEuler");
+    assert!((symplectic["order"].as_f64().unwrap() - 1.0).abs() < 0.1);
+    assert_eq!(symplectic["bounded_w199"], true);
+    assert_eq!(symplectic["bounded_w201"], false);
+    assert!((get("ForwardEuler")["spring_factor"].as_f64().unwrap() - 1.25f64.sqrt()).abs() < 1e-3);
+    assert!((get("BackwardEuler")["damper_factor"].as_f64().unwrap() - 1.0 / 1.5).abs() < 1e-4);
+    assert!(
+        get("CentralDifferencing")["const_accel_error"]
+            .as_f64()
+            .unwrap()
+            < 1e-3
+    );
+    // The plot is still written; its path goes to stderr so that stdout stays JSON.
+    assert!(is_png(&std::fs::read(&png).unwrap()).is_some());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("plot.png"));
+}
+
+#[test]
+fn lab_integrators_writes_a_png_and_prints_a_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("lab.png");
+    let png_s = png.display().to_string();
+    let out = mote(&["lab", "integrators", "--dt", "0.05", "--out", &png_s]);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let bytes = std::fs::read(&png).expect("the PNG was written");
+    let (w, h) = is_png(&bytes).expect("a valid PNG signature and header");
+    assert!(w >= 800 && h >= 600, "{w}x{h}");
+    assert!(bytes.len() > 20_000, "{} bytes", bytes.len());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for m in mote_engine::Integrator::ALL {
+        assert!(stdout.contains(&m.name()), "{stdout}");
+    }
+    assert!(
+        stdout.contains(&format!("plot written to {png_s}")),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn lab_integrators_rejects_bad_dt_without_panicking() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("bad.png");
+    let png_s = png.display().to_string();
+    for dt in [
+        "--dt=0",
+        "--dt=-0.1",
+        "--dt=NaN",
+        "--dt=inf",
+        "--dt=1e9",
+        "--dt=1e-9",
+    ] {
+        let out = mote(&["lab", "integrators", dt, "--out", &png_s]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{dt}: {out:?}");
+        assert!(
+            stderr.contains("--dt") && stderr.contains("finite"),
+            "{dt}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{dt}: {stderr}");
+        assert!(!png.exists(), "{dt}: wrote a plot");
+    }
+    // A negative number after a space is the value, not a flag.
+    let out = mote(&["lab", "integrators", "--dt", "-1", "--out", &png_s]);
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("got -1"));
+    // Not a number at all: a usage error.
+    let out = mote(&["lab", "integrators", "--dt", "fast"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+}
+
+#[test]
+fn lab_integrators_reports_an_unwritable_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("no/such/dir/plot.png");
+    let out = mote(&["lab", "integrators", "--out", &png.display().to_string()]);
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot write") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
 }

@@ -11,7 +11,7 @@
 //! | [`Integrator::ImplicitVelocity`] | `scheme.rs` | 1 | `w^2 < 4 + 2d` | `1/(1+d)` | always | no |
 //! | [`Integrator::CentralDifferencing`] | `newmark.rs` | 2 | `w < 2` | `(2-d)/(2+d)` | `d <= 2` | yes |
 //! | [`Integrator::Trapezoidal`] | `newmark.rs` | 2 | unconditional | `(2-d)/(2+d)` | `d <= 2` | yes |
-//! | [`Integrator::Newmark`] | `newmark.rs` | 2 iff `gamma = 1/2` | see [`newmark`] | `(1-(1-gamma)d)/(1+gamma d)` | | iff `gamma = 1/2` |
+//! | [`Integrator::Newmark`] | `newmark.rs` | 2 iff `gamma = 1/2` | see [`newmark`] | `(1-(1-gamma)d)/(1+gamma d)` | `d <= 1/(1-gamma)` | yes |
 //! | [`Integrator::BackwardEuler`] | `scheme.rs` | 1 | unconditional | `1/(1+d)` | always | no |
 //! | [`Integrator::ImplicitCompromise`] | `newmark.rs` | 1 | unconditional | `1/(1+d)` | always | yes |
 //!
