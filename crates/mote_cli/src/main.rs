@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use mote_bench::{BenchRecord, Scenario};
 use mote_engine::snapshot::particles_by_id;
-use mote_engine::{EffectSettings, Simulation, StepConfig};
+use mote_engine::{EffectSettings, Integrator, Simulation, StepConfig};
 use mote_preset::{FOUNTAIN, FOUNTAIN_NAME, advisories, load_preset, parse_preset};
 
 /// Mote: a particle engine on bevy_ecs.
@@ -41,7 +41,9 @@ enum Command {
         #[arg(required = true)]
         presets: Vec<PathBuf>,
     },
-    /// Benchmark the fountain's per-particle pipeline against a fused struct-of-arrays loop.
+    /// Benchmark the per-particle pipeline (the fountain, and gravity + drag stepped by each
+    /// integrator) against a fused struct-of-arrays loop; or, with --grid, the implicit solve
+    /// of a spring grid.
     Bench {
         /// Print one JSON object per line.
         #[arg(long)]
@@ -52,9 +54,14 @@ enum Command {
         /// Timed steps per measurement (after 2 warm-up steps).
         #[arg(long, default_value_t = 10)]
         steps: usize,
-        /// Only this scene (`fountain`, `fountain_noiseless`). Default: every scene.
+        /// Only this scene (`fountain`, `fountain_noiseless`, `drag_<method>` such as
+        /// `drag_backward_euler`). Default: every scene.
         #[arg(long)]
         scenario: Option<String>,
+        /// Instead, time one step of an N x N spring grid (K/m ~ 1e6 1/s^2, dt = 1/60 s) with
+        /// each implicit method: ms per step, Newton and conjugate-gradient iterations.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(2..=1000))]
+        grid: Option<u64>,
     },
     /// Experiments on the engine's numerics.
     Lab {
@@ -105,7 +112,11 @@ fn main() -> ExitCode {
             particles,
             steps,
             scenario,
-        } => bench(json, particles, steps, scenario.as_deref()),
+            grid,
+        } => match grid {
+            Some(side) => bench_grid(json, side as usize, steps),
+            None => bench(json, particles, steps, scenario.as_deref()),
+        },
         Command::Lab {
             experiment: LabCommand::Integrators { dt, out, json },
         } => lab_integrators(dt, &out, json),
@@ -195,6 +206,7 @@ fn try_run(
         dt,
         ..StepConfig::default()
     })?;
+    let integrator = settings.integrator;
     let (_, effect) = sim.spawn_effect(settings)?;
 
     let dump_err = |file: &PathBuf, source: csv::Error| RunError::Dump {
@@ -279,6 +291,22 @@ fn try_run(
         "steps      {steps} of {dt} s ({:.3} s simulated)",
         sim.clock().time
     );
+    let solver = stats.solver;
+    println!(
+        "integrator {}  substeps {}  extra force passes {}  Newton unconverged {}  CG iterations {}",
+        integrator.name(),
+        solver.substeps,
+        solver.extra_force_passes,
+        solver.unconverged,
+        solver.cg_iterations
+    );
+    if solver.unconverged > 0 || solver.cg_unconverged > 0 {
+        eprintln!(
+            "warning: {} particle steps stopped at the Newton iteration cap ({} linear solves at \
+             the CG cap); last relative residual {:.3e}: raise solver.max_iterations or lower dt",
+            solver.unconverged, solver.cg_unconverged, solver.last_residual
+        );
+    }
     println!(
         "wall time  {wall:.3} s  ({:.3} ms per step)",
         wall * 1e3 / steps as f64
@@ -308,6 +336,44 @@ fn validate(presets: &[PathBuf]) -> ExitCode {
     } else {
         ExitCode::FAILURE
     }
+}
+
+fn bench_grid(json: bool, side: usize, steps: usize) -> ExitCode {
+    if !json {
+        println!(
+            "{:<22} {:>7} {:>8} {:>10} {:>14} {:>12} {:>11}",
+            "method", "nodes", "springs", "ms/step", "newton it/step", "cg it/step", "unconverged"
+        );
+    }
+    for integrator in [
+        Integrator::BackwardEuler,
+        Integrator::ImplicitCompromise,
+        Integrator::Trapezoidal,
+        Integrator::ImplicitVelocity,
+    ] {
+        let r = mote_bench::measure_spring_grid(integrator, side, steps.max(1));
+        if json {
+            match serde_json::to_string(&r) {
+                Ok(line) => println!("{line}"),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            }
+        } else {
+            println!(
+                "{:<22} {:>7} {:>8} {:>10.1} {:>14.2} {:>12.1} {:>11}",
+                r.method,
+                r.nodes,
+                r.springs,
+                r.ms_per_step,
+                r.newton_iterations_per_step,
+                r.cg_iterations_per_step,
+                r.unconverged
+            );
+        }
+    }
+    ExitCode::SUCCESS
 }
 
 fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) -> ExitCode {

@@ -80,13 +80,25 @@ pub struct StepLimits {
     pub monotone: Limit,
 }
 
-const GROWTH_SLACK: f64 = 1e-9;
+/// Round-off allowance of a computed amplification factor at `w^2 = big`, `d`: the step's
+/// entries are rational in `w^2` and `d`, so their f64 round-off grows with them (an
+/// unconditionally stable method's factor tends to 1 as `w` grows, and must not be read as
+/// growth).
+fn slack(w2: f64, d: f64) -> f64 {
+    64.0 * f64::EPSILON * (1.0 + w2 + d)
+}
+
+/// Smallest step probed, in units of the stiffest time scale: a method unstable there is
+/// reported [`Limit::Never`] (below it, growth per step is under f64 resolution; forward
+/// Euler with a tiny damping is stable only for `dt < (D/m) / (K/m)`, which this treats as
+/// never).
+const SMALLEST_PROBE: f64 = 1e-3;
 
 /// The largest `x` on a fine geometric scan (and then bisection) below which `ok` holds
-/// throughout.
+/// throughout, from `SMALLEST_PROBE * scale` up to `2^40 scale`.
 fn largest_ok(scale: f64, ok: impl Fn(f64) -> bool) -> Limit {
     const STEPS_PER_OCTAVE: i32 = 16;
-    let lo_exp = -40 * STEPS_PER_OCTAVE;
+    let lo_exp = (SMALLEST_PROBE.log2() * f64::from(STEPS_PER_OCTAVE)).round() as i32;
     let hi_exp = 40 * STEPS_PER_OCTAVE;
     let at = |k: i32| scale * (f64::from(k) / f64::from(STEPS_PER_OCTAVE)).exp2();
     if !ok(at(lo_exp)) {
@@ -119,7 +131,8 @@ impl Integrator {
             Limit::Unconditional
         } else {
             largest_ok(scale, |dt| {
-                scheme.spectral_radius(dt, omega2, damping) <= 1.0 + GROWTH_SLACK
+                let (w2, d) = (omega2 * dt * dt, damping * dt);
+                scheme.spectral_radius(dt, omega2, damping) <= 1.0 + slack(w2, d)
             })
         };
         let monotone = if damping <= 0.0 {
@@ -127,7 +140,8 @@ impl Integrator {
         } else {
             largest_ok(1.0 / damping, |dt| {
                 let (_, f) = scheme.linear_step(0.0, 1.0, dt, 0.0, damping);
-                (0.0..=1.0 + GROWTH_SLACK).contains(&f)
+                let tol = slack(0.0, damping * dt);
+                (-tol..=1.0 + tol).contains(&f)
             })
         };
         StepLimits {
