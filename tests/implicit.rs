@@ -816,7 +816,7 @@ fn assert_unconditional(limit: Limit, what: &str) {
 }
 
 fn rates(omega2: f64, damping: f64) -> StiffnessRates {
-    StiffnessRates { omega2, damping }
+    StiffnessRates::uniform(omega2, damping)
 }
 
 #[test]

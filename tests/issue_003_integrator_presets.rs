@@ -177,7 +177,7 @@ fn solver_and_method_parameters_are_checked_with_their_paths() {
         assert_eq!(settings.integrator, integrator);
         let (omega2, r) = gather_rates();
         let stable = integrator
-            .step_limits(StiffnessRates { omega2, damping: r })
+            .step_limits(StiffnessRates::uniform(omega2, r))
             .stable
             .allows(settings.dt);
         assert_eq!(result.is_ok(), stable, "{integrator:?}: {result:?}");

@@ -167,10 +167,10 @@ impl EffectSettings {
         if !(m.is_finite() && m > 0.0) {
             return StiffnessRates::default();
         }
-        StiffnessRates {
-            omega2: f64::from(forces.stiffness) / m,
-            damping: (f64::from(forces.drag) + wind) / m,
-        }
+        StiffnessRates::uniform(
+            f64::from(forces.stiffness) / m,
+            (f64::from(forces.drag) + wind) / m,
+        )
     }
 
     /// The advisor's verdict for this effect's integrator, dt and substeps at `rates`.
@@ -350,6 +350,13 @@ pub struct SolverStats {
     pub last_cg_residual: f32,
     /// Substeps of the last step.
     pub substeps: u32,
+    /// Steps whose automatic substeps could not reach a stable substep (the method is stable
+    /// at no step, or `max` substeps are too few): the step ran, likely diverging.
+    pub unstable_steps: u64,
+    /// Particle (or network) steps where Newton stopped because its correction fell below the
+    /// f32 resolution of the state, with the residual still above the tolerance (stiff
+    /// springs: the residual is then round-off).
+    pub resolution_stops: u64,
 }
 
 impl SolverStats {
@@ -358,6 +365,7 @@ impl SolverStats {
             self.extra_force_passes += 1;
         }
         self.unconverged += u64::from(t.unconverged);
+        self.resolution_stops += u64::from(t.resolution_stops);
         if t.iterations > 0 || t.residual > 0.0 {
             self.last_iterations = t.iterations;
             self.last_residual = t.residual;

@@ -13,7 +13,7 @@ use crate::integrate::{IntegrationPasses, PassTallies};
 use crate::lifecycle::OrphanCount;
 use crate::parallel::{Parallelism, init_compute_pool};
 use crate::schedule::{ActiveStages, MoteSchedule, MoteSystems, add_mote_systems};
-use crate::step::{network_rates, run_one_stage, run_step};
+use crate::step::{live_rates, run_one_stage, run_step};
 
 /// Advances [`SimClock`] by one step.
 pub fn advance_clock(world: &mut World) {
@@ -218,24 +218,17 @@ impl Simulation {
     /// of its forces and spring networks, the stable and monotone limits of its integrator,
     /// and the substeps it runs.
     pub fn stability(&mut self, effect: EffectId) -> Option<Stability> {
-        let networks = network_rates(&mut self.world);
-        let lightest = self
-            .world
-            .query::<(&crate::components::Mass, &EffectId)>()
-            .iter(&self.world)
-            .filter(|(_, e)| **e == effect)
-            .map(|(m, _)| f64::from(m.0))
-            .fold(f64::INFINITY, f64::min);
+        let live = live_rates(&mut self.world);
         let mut q = self.world.query::<(&crate::effect::Effect, &EffectId)>();
         let settings = q
             .iter(&self.world)
             .find(|(_, e)| **e == effect)
             .map(|(s, _)| s.settings().clone())?;
-        let rates = networks
-            .iter()
-            .filter(|(e, _)| *e == effect)
-            .fold(settings.stiffness_rates(), |r, (_, n)| r.max(*n))
-            .max(settings.rates_at_mass(lightest));
+        let rates = live
+            .get(effect.index())
+            .map_or(settings.stiffness_rates(), |r| {
+                r.max(settings.stiffness_rates())
+            });
         Some(Stability::assess(
             settings.integrator,
             settings.substeps,

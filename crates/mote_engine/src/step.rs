@@ -21,7 +21,7 @@ use bevy_ecs::prelude::*;
 
 use crate::components::{EffectId, Mass};
 use crate::effect::EffectTable;
-use crate::forces::SpringNetwork;
+use crate::forces::{SpringNetwork, SpringNode};
 use crate::integrate::{EffectPass, IntegrationPasses, StiffnessRates, Substeps};
 use crate::schedule::{ActiveStages, MoteSystems};
 use crate::simulation::SimClock;
@@ -34,20 +34,60 @@ fn set(world: &mut World, stages: ActiveStages) {
     world.insert_resource(stages);
 }
 
-/// The stiffest rates of each spring network's effect, by Gershgorin bounds over its nodes'
-/// masses.
-pub fn network_rates(world: &mut World) -> Vec<(EffectId, StiffnessRates)> {
+/// The stiffest rates each live effect's particles have now, by effect index: the effect's
+/// per-particle stiffness and damping over its lightest free particle, and for the nodes of its
+/// spring networks the Gershgorin bound of springs plus per-particle terms over each node's own
+/// mass. Rates that act on one particle add; the largest over particles is kept.
+pub fn live_rates(world: &mut World) -> Vec<StiffnessRates> {
+    let coeffs: Vec<Option<(f64, f64)>> = {
+        let table = world.resource::<EffectTable>();
+        (0..table.id_bound())
+            .map(|i| {
+                table.params(EffectId(i as u32)).map(|p| {
+                    (
+                        f64::from(p.forces.stiffness),
+                        f64::from(p.forces.drag) + f64::from(p.fields.wind_drag()),
+                    )
+                })
+            })
+            .collect()
+    };
+    let mut out = vec![StiffnessRates::default(); coeffs.len()];
+    let mut free = world.query_filtered::<(&Mass, &EffectId), Without<SpringNode>>();
+    for (m, e) in free.iter(world) {
+        if let Some(Some((k, d))) = coeffs.get(e.index()) {
+            let m = f64::from(m.0);
+            if m > 0.0 {
+                let r = &mut out[e.index()];
+                *r = r.max(StiffnessRates::uniform(k / m, d / m));
+            }
+        }
+    }
     let mut q = world.query::<(&SpringNetwork, &EffectId)>();
     let mut masses = world.query::<&Mass>();
-    let mut out = Vec::new();
     for (net, e) in q.iter(world) {
+        let Some(Some((k, d))) = coeffs.get(e.index()) else {
+            continue;
+        };
         let m: Vec<f32> = net
             .nodes()
             .iter()
             .map(|&n| masses.get(world, n).map_or(0.0, |m| m.0))
             .collect();
-        let (omega2, damping) = net.rate_bounds(&m);
-        out.push((*e, StiffnessRates { omega2, damping }));
+        let (omega2, damping) = net.rate_bounds(&m, *k, *d);
+        // Every node feels at least the per-particle damping; the springs' own may miss modes.
+        let heaviest = m.iter().copied().fold(0.0f32, f32::max);
+        let damping_min = if heaviest > 0.0 {
+            *d / f64::from(heaviest)
+        } else {
+            0.0
+        };
+        let r = &mut out[e.index()];
+        *r = r.max(StiffnessRates {
+            omega2,
+            damping,
+            damping_min: damping_min.min(damping),
+        });
     }
     out
 }
@@ -56,12 +96,12 @@ pub fn network_rates(world: &mut World) -> Vec<(EffectId, StiffnessRates)> {
 /// of any effect (at least 1).
 pub fn plan_step(world: &mut World) -> u32 {
     let dt = world.resource::<SimClock>().dt;
-    let needs_networks = world
+    let needs_rates = world
         .resource::<EffectTable>()
         .iter()
         .any(|(_, s)| matches!(s.params.substeps, Substeps::Auto { .. }));
-    let networks = if needs_networks {
-        network_rates(world)
+    let live = if needs_rates {
+        live_rates(world)
     } else {
         Vec::new()
     };
@@ -77,12 +117,16 @@ pub fn plan_step(world: &mut World) -> u32 {
             let n = match p.substeps {
                 Substeps::Fixed(n) => n.max(1),
                 auto @ Substeps::Auto { .. } => {
-                    let rates = networks
-                        .iter()
-                        .filter(|(e, _)| *e == id)
-                        .fold(p.rates, |r, (_, n)| r.max(*n));
+                    let rates = live
+                        .get(id.index())
+                        .map_or(p.rates, |live| p.rates.max(*live));
                     let stable = slot.params.cached_stable_limit(rates);
-                    auto.count(dt, stable)
+                    let n = auto.count(dt, stable);
+                    if !stable.allows(dt / f64::from(n)) {
+                        // Not even the most substeps make it stable: counted, never silent.
+                        slot.stats.solver.unstable_steps += 1;
+                    }
+                    n
                 }
             };
             slot.stats.solver.substeps = n;
@@ -99,6 +143,7 @@ pub fn plan_step(world: &mut World) -> u32 {
     passes.substeps = most;
     passes.substep = 0;
     passes.pass = 0;
+    passes.in_step = true;
     most
 }
 
@@ -134,6 +179,7 @@ pub fn run_step(world: &mut World, run: &mut dyn FnMut(&mut World)) {
         );
         run(world);
     }
+    world.resource_mut::<IntegrationPasses>().in_step = false;
     set(world, ActiveStages::ALL);
 }
 
@@ -150,5 +196,6 @@ pub fn run_one_stage(world: &mut World, stage: MoteSystems, run: &mut dyn FnMut(
     if stage == MoteSystems::Integrate {
         iterate(world, run);
     }
+    world.resource_mut::<IntegrationPasses>().in_step = false;
     set(world, ActiveStages::ALL);
 }

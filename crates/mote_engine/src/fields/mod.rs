@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::components::{EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
+use crate::integrate::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
@@ -166,9 +167,11 @@ impl CompiledFields {
 pub fn apply_velocity_fields(
     mut q: Query<(&mut Force, &Position, &Velocity, &EffectId)>,
     table: Res<EffectTable>,
+    passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
 ) {
     let table = &*table;
+    let passes = &*passes;
     if table
         .iter()
         .all(|(_, slot)| slot.params.fields.fields.is_empty())
@@ -190,6 +193,7 @@ pub fn apply_velocity_fields(
                 for (((f, x), v), e) in items {
                     if let Some(p) = lookup.params(*e)
                         && !p.fields.fields.is_empty()
+                        && passes.wants_forces(e.index())
                     {
                         f.0 += p.fields.force(x.0, v.0);
                     }

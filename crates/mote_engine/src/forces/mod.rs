@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{EffectId, Force, Mass, Position, Velocity};
 use crate::effect::EffectTable;
+use crate::integrate::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
@@ -169,12 +170,32 @@ impl LinearForces {
     }
 }
 
-/// Clear-forces stage: `F = 0` for every particle.
-pub fn clear_forces(mut q: Query<&mut Force>, par: Res<Parallelism>) {
-    for_each_table!(q, |mut forces| {
-        par_for_slices(par.parallel, &mut *forces, |forces| {
-            forces.fill(Force(Vec3::ZERO));
-        });
+/// Clear-forces stage: `F = 0` for every particle whose effect wants forces this pass
+/// ([`IntegrationPasses::wants_forces`]: in a repeated force pass, effects already done keep
+/// their last forces).
+pub fn clear_forces(
+    mut q: Query<(&mut Force, &EffectId)>,
+    passes: Res<IntegrationPasses>,
+    par: Res<Parallelism>,
+) {
+    let passes = &*passes;
+    let all = passes.all_want_forces();
+    for_each_table!(q, |(mut forces, effects)| {
+        par_for_slices(
+            par.parallel,
+            (&mut *forces, effects),
+            |(forces, effects)| {
+                if all {
+                    forces.fill(Force(Vec3::ZERO));
+                } else {
+                    for (f, e) in forces.iter_mut().zip(effects) {
+                        if passes.wants_forces(e.index()) {
+                            f.0 = Vec3::ZERO;
+                        }
+                    }
+                }
+            },
+        );
     });
 }
 
@@ -183,9 +204,11 @@ pub fn clear_forces(mut q: Query<&mut Force>, par: Res<Parallelism>) {
 pub fn accumulate_linear_forces(
     mut q: Query<(&mut Force, &Position, &Velocity, &Mass, &EffectId)>,
     table: Res<EffectTable>,
+    passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
 ) {
     let table = &*table;
+    let passes = &*passes;
     for_each_table!(q, |(mut forces, positions, velocities, masses, effects)| {
         let data = (&mut *forces, positions, velocities, masses, effects);
         par_for_slices(
@@ -195,7 +218,9 @@ pub fn accumulate_linear_forces(
                 let mut lookup = table.lookup();
                 let items = forces.iter_mut().zip(positions).zip(velocities);
                 for (((f, x), v), (m, e)) in items.zip(masses.iter().zip(effects)) {
-                    if let Some(p) = lookup.params(*e) {
+                    if let Some(p) = lookup.params(*e)
+                        && passes.wants_forces(e.index())
+                    {
                         f.0 += p.forces.eval(x.0, v.0, m.0);
                     }
                 }

@@ -194,13 +194,42 @@ impl SpringNetwork {
         }
     }
 
+    /// [`SpringNetwork::forces`] leaving out springs and anchors at nodes that are gone
+    /// (`present[i] == false`).
+    pub fn forces_of_present(&self, x: &[Vec3], v: &[Vec3], present: &[bool], out: &mut [Vec3]) {
+        for s in &self.springs {
+            let (a, b) = (s.a as usize, s.b as usize);
+            if !(present[a] && present[b]) {
+                continue;
+            }
+            let f = pair_spring_force(
+                s.stiffness,
+                s.rest_length,
+                s.damping,
+                x[a] - x[b],
+                v[a] - v[b],
+            );
+            out[a] += f;
+            out[b] -= f;
+        }
+        for anchor in &self.anchors {
+            let i = anchor.node as usize;
+            if present[i] {
+                out[i] += anchor_spring_force(anchor.stiffness, x[i], anchor.point)
+                    - anchor.damping * v[i];
+            }
+        }
+    }
+
     /// Upper bounds on the network's rates for node masses `m`, by Gershgorin's theorem on
     /// `M^-1 H` and `M^-1 C`: `(max omega^2, max D/m)` in 1/s^2 and 1/s. A spring of rest
-    /// length `L > 0` counts with its largest stiffness, the axial `K / L`.
+    /// length `L > 0` counts with its largest stiffness, the axial `K / L`. `k_iso` (N/m) and
+    /// `d_iso` (kg/s) are the per-particle stiffness and damping every node also feels (the
+    /// effect's own springs to fixed points, drag, wind coupling): they add on the diagonal.
     #[must_use]
-    pub fn rate_bounds(&self, m: &[f32]) -> (f64, f64) {
-        let mut k = vec![0.0f64; self.nodes.len()];
-        let mut d = vec![0.0f64; self.nodes.len()];
+    pub fn rate_bounds(&self, m: &[f32], k_iso: f64, d_iso: f64) -> (f64, f64) {
+        let mut k = vec![k_iso; self.nodes.len()];
+        let mut d = vec![d_iso; self.nodes.len()];
         for s in &self.springs {
             let axial = if s.rest_length > 0.0 {
                 f64::from(s.stiffness) / f64::from(s.rest_length)
@@ -313,25 +342,20 @@ pub type SpringScratch = (Vec<Vec3>, Vec<Vec3>, Vec<bool>, Vec<Vec3>);
 /// nodes. Springs touching a node that was despawned are skipped. Reads position and velocity;
 /// writes force.
 pub fn accumulate_spring_forces(
-    networks: Query<&SpringNetwork>,
+    networks: Query<(&SpringNetwork, &EffectId)>,
     mut nodes: Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
+    passes: Res<crate::integrate::IntegrationPasses>,
     mut scratch: Local<SpringScratch>,
 ) {
     let (x, v, present, f) = &mut *scratch;
-    for network in &networks {
+    for (network, effect) in &networks {
+        if !passes.wants_forces(effect.index()) {
+            continue;
+        }
         gather_states(network, &nodes, x, v, present);
         f.clear();
         f.resize(x.len(), Vec3::ZERO);
-        if present.iter().all(|&p| p) {
-            network.forces(x, v, f);
-        } else {
-            let mut alive = network.clone();
-            alive
-                .springs
-                .retain(|s| present[s.a as usize] && present[s.b as usize]);
-            alive.anchors.retain(|a| present[a.node as usize]);
-            alive.forces(x, v, f);
-        }
+        network.forces_of_present(x, v, present, f);
         for (&node, f) in network.nodes.iter().zip(f.iter()) {
             if let Ok((_, _, mut force)) = nodes.get_mut(node) {
                 force.0 += *f;

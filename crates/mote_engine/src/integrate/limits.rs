@@ -22,15 +22,43 @@ pub struct StiffnessRates {
     pub omega2: f64,
     /// Largest `D/m` (1/s): drag, wind-field coupling, spring and anchor damping.
     pub damping: f64,
+    /// The damping rate (1/s) every mode is sure to have, at most `damping`. Equal to it when
+    /// the damping is isotropic per particle (drag, the springs to fixed points); smaller for
+    /// spring networks, whose stiffest mode need not be the most damped one (anchored nodes,
+    /// the transverse modes of rest-length springs, which their damping does not reach).
+    pub damping_min: f64,
 }
 
 impl StiffnessRates {
-    /// The larger of each rate.
+    /// Rates whose damping reaches every mode alike.
+    #[must_use]
+    pub fn uniform(omega2: f64, damping: f64) -> Self {
+        Self {
+            omega2,
+            damping,
+            damping_min: damping,
+        }
+    }
+
+    /// Whether there is neither stiffness nor damping.
+    #[must_use]
+    pub fn is_zero(&self) -> bool {
+        self.omega2 <= 0.0 && self.damping <= 0.0
+    }
+
+    /// Rates covering both: the larger stiffness and damping, the smaller damping floor.
     #[must_use]
     pub fn max(self, other: Self) -> Self {
+        if self.is_zero() {
+            return other;
+        }
+        if other.is_zero() {
+            return self;
+        }
         Self {
             omega2: self.omega2.max(other.omega2),
             damping: self.damping.max(other.damping),
+            damping_min: self.damping_min.min(other.damping_min),
         }
     }
 }
@@ -54,6 +82,18 @@ impl Limit {
             Limit::Unconditional => true,
             Limit::Below(max) => dt < max,
             Limit::Never => false,
+        }
+    }
+}
+
+impl Limit {
+    /// The stricter of two bounds.
+    #[must_use]
+    pub fn min(self, other: Self) -> Self {
+        match (self, other) {
+            (Limit::Never, _) | (_, Limit::Never) => Limit::Never,
+            (Limit::Unconditional, l) | (l, Limit::Unconditional) => l,
+            (Limit::Below(a), Limit::Below(b)) => Limit::Below(a.min(b)),
         }
     }
 }
@@ -122,10 +162,32 @@ fn largest_ok(scale: f64, ok: impl Fn(f64) -> bool) -> Limit {
 
 impl Integrator {
     /// The advisor: the stable and monotone step limits of this method at `rates`.
+    ///
+    /// Some methods lose stability with damping (`w^2 + 2 d < 4`), others gain it
+    /// (`w^2 < 4 + 2 d`): when the stiffest mode may be less damped than `damping`
+    /// (`damping_min < damping`), the stable limit is the stricter of the limits at
+    /// `damping` and at `damping_min`.
     #[must_use]
     pub fn step_limits(self, rates: StiffnessRates) -> StepLimits {
+        let damped = self.step_limits_at(rates);
+        if rates.omega2 > 0.0 && rates.damping_min < rates.damping {
+            let undamped = self.step_limits_at(StiffnessRates {
+                damping: rates.damping_min.max(0.0),
+                ..rates
+            });
+            return StepLimits {
+                stable: damped.stable.min(undamped.stable),
+                ..damped
+            };
+        }
+        damped
+    }
+
+    fn step_limits_at(self, rates: StiffnessRates) -> StepLimits {
         let scheme = Scheme::of(self);
-        let StiffnessRates { omega2, damping } = rates;
+        let StiffnessRates {
+            omega2, damping, ..
+        } = rates;
         let scale = 1.0 / omega2.sqrt().max(damping).max(1e-300);
         let stable = if omega2 <= 0.0 && damping <= 0.0 {
             Limit::Unconditional

@@ -272,7 +272,9 @@ pub enum Substeps {
     /// Always `n` substeps of `dt / n` (n >= 1). Default 1.
     Fixed(u32),
     /// The fewest substeps (at most `max`) whose length is below the integrator's stable
-    /// limit for the effect's stiffest rates, times `safety` (in (0, 1]).
+    /// limit for the effect's stiffest rates, times `safety` (in (0, 1]). A method stable at
+    /// no step runs one substep; a step that stays unstable is counted in
+    /// [`SolverStats::unstable_steps`](crate::effect::SolverStats::unstable_steps).
     Auto {
         /// Most substeps per step, >= 1.
         max: u32,
@@ -321,8 +323,10 @@ impl Substeps {
                         max.max(1)
                     }
                 }
-                Limit::Below(_) | Limit::Never => max.max(1),
-                Limit::Unconditional => 1,
+                Limit::Below(_) => max.max(1),
+                // Substeps cannot help a method stable at no step: run one, and let the step
+                // driver count it as unstable.
+                Limit::Never | Limit::Unconditional => 1,
             },
         }
     }

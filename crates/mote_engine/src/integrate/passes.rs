@@ -41,6 +41,9 @@ pub struct IntegrationPasses {
     pub pass: u32,
     /// Per effect, by [`EffectId`](crate::EffectId) index.
     pub effects: Vec<EffectPass>,
+    /// Whether a step (or a single stage) is being driven: set by the planner, cleared when
+    /// the driver returns.
+    pub in_step: bool,
 }
 
 impl IntegrationPasses {
@@ -59,6 +62,29 @@ impl IntegrationPasses {
             .get(index)
             .filter(|e| e.status != PassStatus::Idle)
             .map(|e| e.dt)
+    }
+
+    /// Whether the force stages must evaluate the particles of effect `index` in the current
+    /// pass: always outside a driven step; inside one, unless the effect is idle in this
+    /// substep or already done with it (its forces then stay as last evaluated). Built-in force
+    /// systems skip the others; a costly user force system can do the same.
+    #[must_use]
+    #[inline]
+    pub fn wants_forces(&self, index: usize) -> bool {
+        !self.in_step
+            || self
+                .effects
+                .get(index)
+                .is_none_or(|e| matches!(e.status, PassStatus::Start | PassStatus::Iterating))
+    }
+
+    /// Whether every effect wants forces this pass (the fast path of the force systems).
+    #[must_use]
+    pub fn all_want_forces(&self) -> bool {
+        !self.in_step
+            || self.effects.iter().all(|e| {
+                e.substeps == 0 || matches!(e.status, PassStatus::Start | PassStatus::Iterating)
+            })
     }
 
     /// Whether any effect needs forces at new iterates.

@@ -34,6 +34,8 @@ pub(crate) struct Tally {
     pub cg_unconverged: u32,
     /// Largest relative conjugate-gradient residual.
     pub cg_residual: f32,
+    /// Stops at the f32 resolution of the state with the residual above the tolerance.
+    pub resolution_stops: u32,
 }
 
 impl Tally {
@@ -46,6 +48,7 @@ impl Tally {
         self.cg_iterations += o.cg_iterations;
         self.cg_unconverged += o.cg_unconverged;
         self.cg_residual = self.cg_residual.max(o.cg_residual);
+        self.resolution_stops += o.resolution_stops;
     }
 }
 
@@ -73,14 +76,22 @@ fn declared_rates(p: &EffectParams) -> (f32, f32) {
 /// judged against (it holds the round-off of evaluating them).
 #[inline]
 fn force_scale(p: &EffectParams, x: Vec3, v: Vec3, m: f32, f: Vec3, a: Vec3) -> f32 {
-    let (k, d) = declared_rates(p);
-    f.length()
-        + m * a.length()
-        + k * x.length()
-        + p.forces.stiffness_anchor.length()
-        + d * v.length()
-        + p.forces.drag_wind.length()
-        + m * p.forces.gravity.length()
+    let (_, d) = declared_rates(p);
+    let lf = &p.forces;
+    // Spring and drag terms measured from their anchors and winds (the stiffness-weighted
+    // anchor `sum K p / sum K`, the drag-weighted wind), so the scale does not depend on where
+    // the origin is or on a uniform motion of the frame.
+    let spring = if lf.stiffness > 0.0 {
+        lf.stiffness * (x - lf.stiffness_anchor / lf.stiffness).length()
+    } else {
+        0.0
+    };
+    let wind = if lf.drag > 0.0 {
+        lf.drag_wind / lf.drag
+    } else {
+        Vec3::ZERO
+    };
+    f.length() + m * a.length() + spring + d * (v - wind).length() + m * lf.gravity.length()
 }
 
 #[inline]
@@ -214,6 +225,7 @@ fn step_particle(
                 if !converged && !resolved {
                     tally.unconverged += 1;
                 } else if !converged {
+                    tally.resolution_stops += 1;
                     sc.a += da;
                     *x = xp + cx * sc.a;
                     *v = vp + cv * sc.a;
@@ -550,6 +562,16 @@ impl<'a> NetworkSystem<'a> {
     }
 }
 
+/// The previous step length of a network's nodes (they step together): that of its first
+/// node still present.
+fn network_last(b: &NetworkBuffers) -> f32 {
+    b.present
+        .iter()
+        .zip(&b.last)
+        .find_map(|(&p, &l)| p.then_some(l))
+        .unwrap_or(0.0)
+}
+
 /// Node state gathered for one network.
 #[derive(Default)]
 pub struct NetworkBuffers {
@@ -700,7 +722,7 @@ pub fn integrate_spring_networks(
         let n = b.x.len();
         // Solve A y = rhs over the network, linearised at the current positions.
         let solve = |b: &NetworkBuffers, rhs: &[DVec3], y: &mut [DVec3], tally: &mut Tally| {
-            let (cx, cv) = coefficients(&form, dt, b.last.first().copied().unwrap_or(0.0));
+            let (cx, cv) = coefficients(&form, dt, network_last(b));
             let sys = NetworkSystem::new(net, &b.present, &b.m, &b.x, k_iso, d_iso);
             let diag = sys.diagonal(cx.into(), cv.into());
             let combined = sys.combined(cx.into(), cv.into());
@@ -832,14 +854,16 @@ pub fn integrate_spring_networks(
                     let report = solve(b, &r, &mut da, tally);
                     state.cg_iterations = report.iterations;
                     state.cg_residual = report.residual as f32;
-                    let (cx, cv) = coefficients(&form, dt, b.last.first().copied().unwrap_or(0.0));
+                    let (cx, cv) = coefficients(&form, dt, network_last(b));
                     // Round-off of the largest coordinates reaches every node through the
                     // springs, so the network's resolution is that of its largest state.
                     let live = || (0..n).filter(|&j| b.present[j]);
                     let x_scale = live().map(|j| b.x[j].length()).fold(0.0, f32::max);
                     let v_scale = live().map(|j| b.v[j].length()).fold(0.0, f32::max);
-                    resolved =
-                        live().all(|j| resolved_update(cx, cv, da[j].as_vec3(), x_scale, v_scale));
+                    // A correction from a linear solve that failed is no evidence of anything.
+                    resolved = report.converged
+                        && live()
+                            .all(|j| resolved_update(cx, cv, da[j].as_vec3(), x_scale, v_scale));
                 }
                 let stop = converged || resolved || state.iteration >= p.solver.max_iterations;
                 if !converged && (resolved || !stop) {
@@ -857,6 +881,8 @@ pub fn integrate_spring_networks(
                 if stop {
                     if !converged && !resolved {
                         tally.unconverged += 1;
+                    } else if !converged {
+                        tally.resolution_stops += 1;
                     }
                     tally.residual = tally.residual.max(rel);
                     tally.iterations = tally.iterations.max(state.iteration);
