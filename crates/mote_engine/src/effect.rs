@@ -126,6 +126,21 @@ impl EffectSettings {
         v.each("forces", &self.forces, |v, f| f.validate(v));
         v.each("fields", &self.fields, |v, f| f.validate(v));
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
+        if v.is_clean() {
+            // Each force is finite; their sums must be too (two stiffnesses of 3e38 are not).
+            let f = LinearForces::compile(&self.forces);
+            let finite = f.gravity.is_finite()
+                && f.drag.is_finite()
+                && f.drag_wind.is_finite()
+                && f.stiffness.is_finite()
+                && f.stiffness_anchor.is_finite();
+            if !finite {
+                v.fail(
+                    "forces",
+                    "the forces' sum overflows f32 (a total is infinite)",
+                );
+            }
+        }
         if v.is_clean() && self.dt.is_finite() && self.dt > 0.0 {
             let advice = self.stability(self.stiffness_rates());
             if !advice.limits.stable.allows(advice.substep_dt) {
@@ -474,6 +489,10 @@ pub struct EffectSlot {
     pub params: EffectParams,
     /// Counters.
     pub stats: EffectStats,
+    /// Set by a hot reload that switched between a staggered and a whole-step integrator: the
+    /// particles' velocities are converted at the next emit stage
+    /// ([`crate::integrate::convert_staggered_velocities`]). `Some(true)`: now staggered.
+    pub staggering_changed: Option<bool>,
 }
 
 /// Dense per-effect table, indexed by [`EffectId`]: what the per-particle systems read.
@@ -599,11 +618,18 @@ pub fn sync_effect_table(
             None => true,
         };
         if stale {
-            let stats = table.slots[i].take().map(|s| s.stats).unwrap_or_default();
+            let old = table.slots[i].take();
+            let params = EffectParams::compile(effect.settings());
+            let staggered = params.integrator.is_staggered();
+            let staggering_changed = old
+                .as_ref()
+                .filter(|o| o.entity == entity && o.params.integrator.is_staggered() != staggered)
+                .map(|_| staggered);
             table.slots[i] = Some(EffectSlot {
                 entity,
-                params: EffectParams::compile(effect.settings()),
-                stats,
+                params,
+                stats: old.map(|s| s.stats).unwrap_or_default(),
+                staggering_changed,
             });
         }
     }

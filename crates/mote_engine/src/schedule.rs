@@ -138,6 +138,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     schedule.add_systems(
         (
             crate::effect::sync_effect_table,
+            integrate::convert_staggered_velocities,
             emit::sync_emitters,
             emit::emit_particles,
         )

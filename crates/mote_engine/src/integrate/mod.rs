@@ -62,8 +62,8 @@ pub use limits::{Limit, StepLimits, StiffnessRates};
 pub use passes::{EffectPass, IntegrationPasses, PassStatus};
 pub use scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 pub use solve::{
-    CgReport, NetworkSolve, PassTallies, conjugate_gradient, finish_integrate_pass,
-    integrate_particles, integrate_spring_networks, restore_step_start,
+    CgReport, NetworkSolve, PassTallies, conjugate_gradient, convert_staggered_velocities,
+    finish_integrate_pass, integrate_particles, integrate_spring_networks, restore_step_start,
 };
 pub use staggered::{kick_length, staggered_symplectic_euler, synchronized_velocity};
 

@@ -965,3 +965,35 @@ pub fn restore_step_start(
         }
     }
 }
+
+/// Emit stage, after the effect table is synced: when a hot reload switched an effect between
+/// a staggered integrator (whose [`Velocity`] is `v(n+1/2)`) and a whole-step one, converts its
+/// particles' velocities so their meaning stays right: to whole-step,
+/// `v(n) = v(n-1/2) + dt/2 F/m` ([`super::synchronized_velocity`], with the force of the last
+/// step); to staggered, [`LastStep`] is reset so the next step starts with the half kick.
+pub fn convert_staggered_velocities(
+    mut table: ResMut<EffectTable>,
+    mut q: Query<(&mut Velocity, &Force, &Mass, &mut LastStep, &EffectId)>,
+) {
+    let changes: Vec<(EffectId, bool)> = table
+        .iter()
+        .filter_map(|(id, slot)| slot.staggering_changed.map(|to| (id, to)))
+        .collect();
+    if changes.is_empty() {
+        return;
+    }
+    for (mut v, f, m, mut last, e) in &mut q {
+        let Some(&(_, to_staggered)) = changes.iter().find(|(id, _)| id == e) else {
+            continue;
+        };
+        if !to_staggered && last.0 > 0.0 && m.0 > 0.0 {
+            v.0 = super::synchronized_velocity(v.0, f.0 / m.0, last.0);
+        }
+        last.0 = 0.0;
+    }
+    for (id, _) in changes {
+        if let Some(slot) = table.slot_mut(id) {
+            slot.staggering_changed = None;
+        }
+    }
+}

@@ -40,8 +40,11 @@ pub fn staggered_symplectic_euler(x: Vec3, v_half: Vec3, a: Vec3, h: f32, dt: f3
 }
 
 /// The whole-step velocity `v(n+1) ~ v(n+1/2) + (dt/2) a` of a staggered particle, from its
-/// stored half-step velocity and the acceleration of the step (second-order accurate; exact
-/// under constant acceleration).
+/// stored half-step velocity `v_half` ([`Velocity`](crate::Velocity) after a step) and the
+/// acceleration of that step, `a = F / m` with the [`Force`](crate::Force) left by the step
+/// (the force at `x(n)`; the exact formula wants `a(x(n+1))`, which differs by `O(dt)`, so the
+/// result is second-order accurate, and exact under constant acceleration). `dt` is the step
+/// just taken.
 #[must_use]
 #[inline]
 pub fn synchronized_velocity(v_half: Vec3, a: Vec3, dt: f32) -> Vec3 {
