@@ -39,24 +39,10 @@ use mote::{
     EffectId, EffectSettings, ForceSettings, Integrator, Limit, StiffnessRates, Substeps,
     attach_spring_network,
 };
+use rand::RngExt;
 
-/// A 64-bit LCG (Knuth's MMIX constants).
-struct Lcg(u64);
-
-impl Lcg {
-    /// Uniform in [0, 1).
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
+/// Seeded random numbers (PCG-64, as the engine's emitters use PCG).
+type Pcg = rand_pcg::Pcg64;
 
 // ---------------------------------------------------------------------------------------------
 // Conjugate gradients
@@ -64,16 +50,16 @@ impl Lcg {
 /// A dense symmetric positive definite `n x n` matrix `S = B^T B + M`, acting on each
 /// component of the `DVec3` unknowns (`A = S (x) I3`), with `B` random and `M` a random positive
 /// diagonal spread over two decades (so the Jacobi preconditioner matters).
-fn spd_matrix(n: usize, rng: &mut Lcg) -> Vec<Vec<f64>> {
+fn spd_matrix(n: usize, rng: &mut Pcg) -> Vec<Vec<f64>> {
     let b: Vec<Vec<f64>> = (0..n)
-        .map(|_| (0..n).map(|_| rng.range(-1.0, 1.0)).collect())
+        .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0)).collect())
         .collect();
     let mut s = vec![vec![0.0; n]; n];
     for i in 0..n {
         for j in 0..n {
             s[i][j] = (0..n).map(|k| b[k][i] * b[k][j]).sum();
         }
-        s[i][i] += 10f64.powf(rng.range(0.0, 2.0));
+        s[i][i] += 10f64.powf(rng.random_range(0.0..2.0));
     }
     s
 }
@@ -133,16 +119,16 @@ fn cholesky_solve(s: &[Vec<f64>], b: &[DVec3]) -> Vec<DVec3> {
 /// residual.
 #[test]
 fn conjugate_gradient_solves_a_known_spd_system() {
-    let mut rng = Lcg(42);
+    let mut rng = <Pcg as rand::SeedableRng>::seed_from_u64(42);
     let n = 24;
     let s = spd_matrix(n, &mut rng);
     let diag: Vec<f64> = (0..n).map(|i| s[i][i]).collect();
     let b: Vec<DVec3> = (0..n)
         .map(|_| {
             DVec3::new(
-                rng.range(-1.0, 1.0),
-                rng.range(-1.0, 1.0),
-                rng.range(-1.0, 1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
             )
         })
         .collect();

@@ -36,6 +36,7 @@ mod common;
 use common::{EPS, d, pos, sim_with, spawn, vel};
 use mote::prelude::*;
 use mote::{EffectId, EffectSettings, ForceSettings, Integrator};
+use rand::RngExt;
 
 const FE: Integrator = Integrator::ForwardEuler;
 const SE: Integrator = Integrator::SymplecticEuler;
@@ -95,19 +96,8 @@ fn staggered(m: Integrator) -> bool {
     matches!(m, SSE | SIV)
 }
 
-/// A 64-bit LCG (Knuth's MMIX constants): deterministic step lengths without a dependency.
-struct Lcg(u64);
-
-impl Lcg {
-    /// Uniform in [0, 1).
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+/// Seeded random numbers (PCG-64, as the engine's emitters use PCG).
+type Pcg = rand_pcg::Pcg64;
 
 // ---------------------------------------------------------------------------------------------
 // The f64 model: the reference's update formulas on the linear test problem, one component.
@@ -358,9 +348,11 @@ fn constant_acceleration_staggered_exact_with_varying_dt() {
     // Random step lengths in [h/2, 3h/2], rounded to f32 (the engine's step), h = 1/16. The
     // one-step exact methods are exact step by step too; the staggered ones need the kick
     // (t(n+1) - t(n-1))/2 for it.
-    let mut rng = Lcg(0x5eed);
+    let mut rng = <Pcg as rand::SeedableRng>::seed_from_u64(0x5eed);
     let h = 1.0 / 16.0;
-    let steps: Vec<f64> = (0..32).map(|_| f32r(h * (0.5 + rng.next()))).collect();
+    let steps: Vec<f64> = (0..32)
+        .map(|_| f32r(h * (0.5 + rng.random::<f64>())))
+        .collect();
     for m in [SSE, SIV, CD, TR, NM, IC] {
         check_parabola(m, &steps);
     }
@@ -842,9 +834,11 @@ fn spring_gravity_exact(t: f64) -> [f64; 3] {
 /// method and for the naive `v += dt(n) a; x += dt(n) v` (same first half kick, same steps),
 /// integrated here in f64.
 fn random_step_errors(m: Integrator, h: f64, seed: u64) -> (f64, f64) {
-    let mut rng = Lcg(seed);
+    let mut rng = <Pcg as rand::SeedableRng>::seed_from_u64(seed);
     let n = (4.0 / h).round() as usize;
-    let steps: Vec<f64> = (0..n).map(|_| f32r(h * (0.5 + rng.next()))).collect();
+    let steps: Vec<f64> = (0..n)
+        .map(|_| f32r(h * (0.5 + rng.random::<f64>())))
+        .collect();
     let forces = vec![
         spring(4.0, 0.0),
         ForceSettings::Gravity(Vec3::new(0.0, -2.0, 0.0)),

@@ -4,6 +4,8 @@
 //! substeps make the same preset valid by splitting the step. The shipped `gather.ron` (a stiff
 //! spring that explicit methods cannot take at 1/60 s) runs bounded with its implicit method.
 
+mod common;
+
 use mote::StiffnessRates;
 use mote::prelude::*;
 use mote::preset::parse_preset;
@@ -13,17 +15,7 @@ const GATHER: &str = include_str!("../assets/presets/gather.ron");
 
 /// `GATHER` with one unique piece replaced, and the 1-based line:col of `at` inside `to`.
 fn edit(from: &str, to: &str, at: &str) -> (String, usize, usize) {
-    assert_eq!(GATHER.matches(from).count(), 1, "{from:?} must be unique");
-    let src = GATHER.replace(from, to);
-    let start = src.find(to).unwrap() + to.find(at).expect("`at` lies in `to`");
-    let line = src[..start].matches('\n').count() + 1;
-    let col = src[..start]
-        .chars()
-        .rev()
-        .take_while(|&c| c != '\n')
-        .count()
-        + 1;
-    (src, line, col)
+    common::replace_at(GATHER, from, to, at)
 }
 
 /// The preset's stiffest rates, from its numbers: K/m and (D_spring + D_drag)/m over the

@@ -4,6 +4,8 @@
 //! syntax error is reported with its own message, its field path and the line:col where it
 //! stands in the file.
 
+mod common;
+
 use mote::prelude::*;
 use mote::preset::{FOUNTAIN, PresetError, parse_preset, to_ron_string};
 use mote::snapshot::particles_by_id;
@@ -50,17 +52,7 @@ fn fountain_round_trips_through_ron() {
 /// The fountain with `from` replaced by `to` (which must occur once), and the 1-based line and
 /// column where `at` (a piece of `to`) starts in the new text.
 fn broken(from: &str, to: &str, at: &str) -> (String, usize, usize) {
-    assert_eq!(FOUNTAIN.matches(from).count(), 1, "{from:?} must be unique");
-    let src = FOUNTAIN.replace(from, to);
-    let start = src.find(to).unwrap() + to.find(at).expect("`at` lies in `to`");
-    let line = src[..start].matches('\n').count() + 1;
-    let col = src[..start]
-        .chars()
-        .rev()
-        .take_while(|&c| c != '\n')
-        .count()
-        + 1;
-    (src, line, col)
+    common::replace_at(FOUNTAIN, from, to, at)
 }
 
 #[test]

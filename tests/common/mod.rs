@@ -83,3 +83,20 @@ pub fn pos(sim: &Simulation, e: bevy_ecs::entity::Entity) -> Vec3 {
 pub fn vel(sim: &Simulation, e: bevy_ecs::entity::Entity) -> Vec3 {
     sim.world().get::<Velocity>(e).unwrap().0
 }
+
+/// `src` with the unique text `from` replaced by `to`, and the 1-based line and column where
+/// `at` (a piece of `to`) stands in the result: for diagnostics that must point at it.
+#[track_caller]
+pub fn replace_at(src: &str, from: &str, to: &str, at: &str) -> (String, usize, usize) {
+    assert_eq!(src.matches(from).count(), 1, "{from:?} must be unique");
+    let out = src.replace(from, to);
+    let start = out.find(to).unwrap() + to.find(at).expect("`at` lies in `to`");
+    let line = out[..start].matches('\n').count() + 1;
+    let col = out[..start]
+        .chars()
+        .rev()
+        .take_while(|&c| c != '\n')
+        .count()
+        + 1;
+    (out, line, col)
+}

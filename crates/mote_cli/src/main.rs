@@ -338,6 +338,12 @@ fn validate(presets: &[PathBuf]) -> ExitCode {
     }
 }
 
+/// Prints one record as a JSON line.
+fn print_json_line(record: &impl serde::Serialize) -> Result<(), serde_json::Error> {
+    println!("{}", serde_json::to_string(record)?);
+    Ok(())
+}
+
 fn bench_grid(json: bool, side: usize, steps: usize) -> ExitCode {
     if !json {
         println!(
@@ -353,12 +359,9 @@ fn bench_grid(json: bool, side: usize, steps: usize) -> ExitCode {
     ] {
         let r = mote_bench::measure_spring_grid(integrator, side, steps.max(1));
         if json {
-            match serde_json::to_string(&r) {
-                Ok(line) => println!("{line}"),
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::FAILURE;
-                }
+            if let Err(e) = print_json_line(&r) {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
             }
         } else {
             println!(
@@ -406,12 +409,9 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
             for parallel in [false, true] {
                 let r: BenchRecord = mote_bench::measure(scenario, n.max(1), parallel, steps);
                 if json {
-                    match serde_json::to_string(&r) {
-                        Ok(line) => println!("{line}"),
-                        Err(e) => {
-                            eprintln!("error: {e}");
-                            return ExitCode::FAILURE;
-                        }
+                    if let Err(e) = print_json_line(&r) {
+                        eprintln!("error: {e}");
+                        return ExitCode::FAILURE;
                     }
                 } else {
                     println!(

@@ -173,33 +173,27 @@ impl SpringNetwork {
         &self.anchors
     }
 
-    /// The network's forces at the given node states (N), `out[i]` for node `i`.
+    /// The network's forces at the given node states (N), added into `out[i]` for node `i`.
     pub fn forces(&self, x: &[Vec3], v: &[Vec3], out: &mut [Vec3]) {
-        for s in &self.springs {
-            let (a, b) = (s.a as usize, s.b as usize);
-            let f = pair_spring_force(
-                s.stiffness,
-                s.rest_length,
-                s.damping,
-                x[a] - x[b],
-                v[a] - v[b],
-            );
-            out[a] += f;
-            out[b] -= f;
-        }
-        for anchor in &self.anchors {
-            let i = anchor.node as usize;
-            out[i] +=
-                anchor_spring_force(anchor.stiffness, x[i], anchor.point) - anchor.damping * v[i];
-        }
+        self.forces_where(x, v, |_| true, out);
     }
 
     /// [`SpringNetwork::forces`] leaving out springs and anchors at nodes that are gone
     /// (`present[i] == false`).
     pub fn forces_of_present(&self, x: &[Vec3], v: &[Vec3], present: &[bool], out: &mut [Vec3]) {
+        self.forces_where(x, v, |i| present[i], out);
+    }
+
+    fn forces_where(
+        &self,
+        x: &[Vec3],
+        v: &[Vec3],
+        present: impl Fn(usize) -> bool,
+        out: &mut [Vec3],
+    ) {
         for s in &self.springs {
             let (a, b) = (s.a as usize, s.b as usize);
-            if !(present[a] && present[b]) {
+            if !(present(a) && present(b)) {
                 continue;
             }
             let f = pair_spring_force(
@@ -214,7 +208,7 @@ impl SpringNetwork {
         }
         for anchor in &self.anchors {
             let i = anchor.node as usize;
-            if present[i] {
+            if present(i) {
                 out[i] += anchor_spring_force(anchor.stiffness, x[i], anchor.point)
                     - anchor.damping * v[i];
             }
