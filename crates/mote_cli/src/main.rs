@@ -400,7 +400,7 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
     let steps = steps.max(1);
     if !json {
         println!(
-            "{:<20} {:>10} {:>7} {:>12} {:>12} {:>7}",
+            "{:<38} {:>10} {:>7} {:>12} {:>12} {:>7}",
             "scenario", "particles", "threads", "mote ns/p/s", "fused ns/p/s", "ratio"
         );
     }
@@ -415,7 +415,7 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
                     }
                 } else {
                     println!(
-                        "{:<20} {:>10} {:>7} {:>12.2} {:>12.2} {:>7.2}",
+                        "{:<38} {:>10} {:>7} {:>12.2} {:>12.2} {:>7.2}",
                         r.scenario,
                         r.particles,
                         r.threads,
