@@ -550,8 +550,11 @@ fn newton_on_a_rest_length_cloth_converges_and_satisfies_the_step_equations() {
             "{}: the network is solved by CG: {st:?}",
             m.name()
         );
+        // A step's first solve reaches `cg_tolerance`; Newton's corrections reach the inexact-
+        // Newton forcing term, at most 1e-2 (`SolverSettings::cg_tolerance` docs). Every solve
+        // reached its own target (`cg_unconverged == 0` above).
         assert!(
-            st.last_cg_residual <= solver.cg_tolerance,
+            st.last_cg_residual <= solver.cg_tolerance.max(1e-2),
             "{}: {st:?}",
             m.name()
         );

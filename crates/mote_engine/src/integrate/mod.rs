@@ -224,7 +224,9 @@ pub struct SolverSettings {
     #[serde(default = "default_iterations")]
     pub max_iterations: u32,
     /// Conjugate gradients stop when the residual is below `cg_tolerance` times the
-    /// right-hand side. Default 1e-6.
+    /// right-hand side, in a step's first linear solve; Newton's later corrections stop at the
+    /// looser `max(cg_tolerance, min(1e-2, 0.1 r))`, `r` the relative Newton residual they
+    /// correct (inexact Newton). Default 1e-6.
     #[serde(default = "default_cg_tolerance")]
     pub cg_tolerance: f32,
     /// Most conjugate-gradient iterations per linear solve. Default 500.

@@ -721,7 +721,12 @@ pub fn integrate_spring_networks(
         let (k_iso, d_iso) = declared_rates(p);
         let n = b.x.len();
         // Solve A y = rhs over the network, linearised at the current positions.
-        let solve = |b: &NetworkBuffers, rhs: &[DVec3], y: &mut [DVec3], tally: &mut Tally| {
+        // `tolerance`: the relative CG residual to reach.
+        let solve = |b: &NetworkBuffers,
+                     rhs: &[DVec3],
+                     y: &mut [DVec3],
+                     tolerance: f64,
+                     tally: &mut Tally| {
             let (cx, cv) = coefficients(&form, dt, network_last(b));
             let sys = NetworkSystem::new(net, &b.present, &b.m, &b.x, k_iso, d_iso);
             let diag = sys.diagonal(cx.into(), cv.into());
@@ -731,7 +736,7 @@ pub fn integrate_spring_networks(
                 &diag,
                 rhs,
                 y,
-                p.solver.cg_tolerance.into(),
+                tolerance,
                 p.solver.cg_max_iterations,
             );
             tally.cg_solves += 1;
@@ -777,7 +782,7 @@ pub fn integrate_spring_networks(
                     .collect();
                 drop(sys);
                 let mut a: Vec<DVec3> = b.sc.iter().map(|s| s.a0.as_dvec3()).collect();
-                solve(b, &rhs, &mut a, tally);
+                solve(b, &rhs, &mut a, p.solver.cg_tolerance.into(), tally);
                 for j in 0..n {
                     let (cx, cv) = coefficients(&form, dt, b.last[j]);
                     b.sc[j].a = a[j].as_vec3();
@@ -851,7 +856,12 @@ pub fn integrate_spring_networks(
                 let mut da = vec![DVec3::ZERO; n];
                 let mut resolved = false;
                 if !converged {
-                    let report = solve(b, &r, &mut da, tally);
+                    // Inexact Newton (Eisenstat and Walker's forcing term): a correction needs
+                    // only as many digits as the residual it corrects; Newton's own test,
+                    // on the true residual, still decides convergence.
+                    let forcing =
+                        f64::from(p.solver.cg_tolerance).max((0.1 * f64::from(rel)).min(1e-2));
+                    let report = solve(b, &r, &mut da, forcing, tally);
                     state.cg_iterations = report.iterations;
                     state.cg_residual = report.residual as f32;
                     let (cx, cv) = coefficients(&form, dt, network_last(b));
