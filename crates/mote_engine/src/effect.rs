@@ -442,6 +442,8 @@ pub struct EffectParams {
     pub capacity: u32,
     /// The force stage's forces in linear form `F = m g - D v + D w`.
     pub forces: LinearForces,
+    /// Point gravity wells.
+    pub point_gravity: Vec<crate::forces::PointGravity>,
     /// Velocity fields with their noise generators built.
     pub fields: CompiledFields,
     /// Colliders.
@@ -474,6 +476,14 @@ impl EffectParams {
             stable_cache: None,
             capacity: settings.capacity,
             forces: LinearForces::compile(&settings.forces),
+            point_gravity: settings
+                .forces
+                .iter()
+                .filter_map(|f| match f {
+                    ForceSettings::PointGravity(p) => Some(*p),
+                    _ => None,
+                })
+                .collect(),
             fields: CompiledFields::compile(&settings.fields),
             colliders: CompiledColliders::compile(&settings.colliders),
         }

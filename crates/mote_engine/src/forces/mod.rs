@@ -10,13 +10,16 @@
 //! | force | formula | module |
 //! |---|---|---|
 //! | gravity | `m g` | [`gravity_force`] |
+//! | point gravity | `-GM m (x - x0) / (|x - x0|^2 + eps^2)^(3/2)` | [`PointGravity`] |
 //! | drag | `-D (v - v_wind)` | [`drag_force`] |
 //! | spring to a fixed point | `-K (x - x0)` | [`anchor_spring_force`] |
 //! | spring between particles | `-K (|d|/L - 1) u - D (w.u) u` | [`pair_spring_force`], [`SpringNetwork`] |
 
 mod drag;
 mod gravity;
+pub mod mutual;
 mod network;
+mod point_gravity;
 mod spring;
 
 pub use drag::drag_force;
@@ -25,7 +28,11 @@ pub use network::{
     Anchor, NetworkError, Spring, SpringNetwork, SpringNode, accumulate_spring_forces,
     attach_spring_network,
 };
-pub use spring::{anchor_spring_force, pair_spring_force, pair_spring_jacobian};
+pub use point_gravity::{PointGravity, point_gravity_force};
+pub use spring::{
+    anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
+    pair_spring_jacobian,
+};
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
@@ -51,6 +58,9 @@ pub enum ForceSettings {
         #[serde(default)]
         wind: Vec3,
     },
+    /// Gravity toward a fixed point: `F = -GM m (x - x0) / (|x - x0|^2 + eps^2)^(3/2)`
+    /// ([`PointGravity`]).
+    PointGravity(PointGravity),
     /// Zero-rest-length spring pulling every particle toward a fixed point, with simple
     /// damping: `F = -K (x - anchor) - D v`. The notes' spring test problem.
     Spring {
@@ -76,6 +86,11 @@ impl ForceSettings {
                 v.non_negative("coefficient", coefficient.into());
                 v.finite_vec3("wind", wind);
             }
+            ForceSettings::PointGravity(p) => v.field("PointGravity", |v| {
+                v.finite_vec3("center", p.center);
+                v.non_negative("gm", p.gm.into());
+                v.non_negative("softening", p.softening.into());
+            }),
             ForceSettings::Spring {
                 anchor,
                 stiffness,
@@ -125,6 +140,8 @@ impl LinearForces {
                     out.drag += coefficient;
                     out.drag_wind += coefficient * wind;
                 }
+                // Not linear: compiled separately ([`PointGravity`]).
+                ForceSettings::PointGravity(_) => {}
                 ForceSettings::Spring {
                     anchor,
                     stiffness,
@@ -200,7 +217,7 @@ pub fn clear_forces(
 }
 
 /// Accumulate-forces stage, built-in part: adds each effect's [`LinearForces`] (gravity, drag,
-/// springs to fixed points) in one pass. Reads position, velocity and mass; writes force.
+/// springs to fixed points) and point gravity in one pass. Reads position, velocity and mass; writes force.
 pub fn accumulate_linear_forces(
     mut q: Query<(&mut Force, &Position, &Velocity, &Mass, &EffectId)>,
     table: Res<EffectTable>,
@@ -222,6 +239,9 @@ pub fn accumulate_linear_forces(
                         && passes.wants_forces(e.index())
                     {
                         f.0 += p.forces.eval(x.0, v.0, m.0);
+                        for well in &p.point_gravity {
+                            f.0 += well.force(x.0, m.0);
+                        }
                     }
                 }
             },

@@ -69,3 +69,19 @@ pub fn pair_spring_jacobian(k: f32, rest: f32, damping: f32, d: Vec3) -> (Mat3, 
     let h = uu * (k / rest) + (Mat3::IDENTITY - uu) * transverse;
     (h, uu * damping)
 }
+
+/// Critical damping `D = 2 sqrt(m K)` (kg/s) of a mass `m` (kg) on a spring of stiffness `K`
+/// (N/m): the smallest damping with no overshoot (the motion `x'' = -(K/m) x - (D/m) x'`
+/// has the double root `-sqrt(K/m)`).
+#[must_use]
+pub fn critical_damping(m: f32, k: f32) -> f32 {
+    2.0 * (m * k).max(0.0).sqrt()
+}
+
+/// Critical damping of a spring between two particles: `2 sqrt(mu K)` with the reduced mass
+/// `mu = m1 m2 / (m1 + m2)` (their separation obeys `mu d'' = -K d - D d'`).
+#[must_use]
+pub fn critical_damping_pair(m1: f32, m2: f32, k: f32) -> f32 {
+    let mu = m1 * m2 / (m1 + m2);
+    critical_damping(mu, k)
+}
