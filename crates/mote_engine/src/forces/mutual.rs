@@ -1,0 +1,1 @@
+//! Mutual gravity between the particles of an effect (being written).
