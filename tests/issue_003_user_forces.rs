@@ -44,7 +44,7 @@ fn run(integrator: Integrator, user: Option<f32>, dt: f64, steps: usize) -> (Vec
     if let Some(k) = user {
         sim.add_systems(
             MoteSystems::AccumulateForces,
-            user_spring(k).after(mote::forces::accumulate_spring_forces),
+            user_spring(k).after(mote::BuiltinForceSystems),
         );
     }
     sim.run_stage(MoteSystems::Emit);

@@ -271,3 +271,158 @@ fn damping_along_the_spring_keeps_a_spinning_dumbbells_angular_momentum() {
     let (l0, l1) = angular(0.0, 0.5, 0.0);
     assert!(l1 < 0.5 * l0, "simple: {l0} -> {l1}");
 }
+
+#[test]
+fn mutual_gravity_two_body_orbit_period() {
+    // A heavy body and a light one on a circular relative orbit of radius 1 m:
+    // G (M + m) = 1 m^3/s^2, period 2 pi. Total momentum zero.
+    let (big, small) = (1000.0f32, 1.0f32);
+    let g = 1.0 / f64::from(big + small);
+    let dt = TAU / 1000.0;
+    let (mut sim, id) = sim_with(
+        EffectSettings {
+            integrator: Integrator::SymplecticEuler,
+            forces: vec![ForceSettings::MutualGravity(
+                mote::forces::MutualGravitySettings {
+                    g: g as f32,
+                    softening: 0.0,
+                    method: mote::forces::mutual::MutualGravityMethod::Direct,
+                },
+            )],
+            ..Default::default()
+        },
+        dt,
+    );
+    // Relative speed 1 m/s split so the centre of mass rests at the origin.
+    let fb = f64::from(small) / f64::from(big + small);
+    let fs = f64::from(big) / f64::from(big + small);
+    let a = particle(
+        &mut sim,
+        id,
+        0,
+        Vec3::X * -(fb as f32),
+        Vec3::Y * -(fb as f32),
+        big,
+    );
+    let b = particle(
+        &mut sim,
+        id,
+        1,
+        Vec3::X * fs as f32,
+        Vec3::Y * fs as f32,
+        small,
+    );
+    let mut prev_y = 0.0;
+    let mut crossings = Vec::new();
+    for n in 1..=3500 {
+        sim.step();
+        let d = pos(&sim, b) - pos(&sim, a);
+        if prev_y < 0.0 && d.y >= 0.0 && d.x > 0.0 {
+            crossings.push(f64::from(n) * dt - d.y / (d.y - prev_y) * dt);
+        }
+        prev_y = d.y;
+        let r = d.length();
+        // Symplectic Euler's band: O(w) with w = 2 pi / 1000.
+        assert!((r - 1.0).abs() <= 2.0 * TAU / 1000.0, "step {n}: r = {r}");
+    }
+    assert_eq!(crossings.len(), 3);
+    for pair in crossings.windows(2) {
+        let w = TAU / 1000.0;
+        assert!(
+            (pair[1] - pair[0] - TAU).abs() <= TAU * (w * w + 1e-5),
+            "{crossings:?}"
+        );
+    }
+}
+
+#[test]
+fn mutual_gravity_conserves_momentum_and_barnes_hut_matches_direct() {
+    // A random cluster; momentum zero at the start.
+    let n = 64;
+    let mut pts = Vec::new();
+    let mut rng = <rand_pcg::Pcg32 as rand::SeedableRng>::seed_from_u64(4);
+    let mut next = || rand::RngExt::random_range(&mut rng, -1.0f32..1.0);
+    for _ in 0..n {
+        pts.push((
+            Vec3::new(next(), next(), next()),
+            Vec3::new(next(), next(), next()) * 0.1,
+            1.0 + next().abs(),
+        ));
+    }
+    let p0: glam::DVec3 = pts
+        .iter()
+        .map(|(_, v, m)| v.as_dvec3() * f64::from(*m))
+        .sum();
+    let settings = |method| EffectSettings {
+        integrator: Integrator::SymplecticEuler,
+        forces: vec![ForceSettings::MutualGravity(
+            mote::forces::MutualGravitySettings {
+                g: 0.01,
+                softening: 0.05,
+                method,
+            },
+        )],
+        ..Default::default()
+    };
+    let (mut sim, id) = sim_with(
+        settings(mote::forces::mutual::MutualGravityMethod::Direct),
+        0.01,
+    );
+    let es: Vec<_> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, v, m))| particle(&mut sim, id, i as u64, x, v, m))
+        .collect();
+    let scale: f64 = pts
+        .iter()
+        .map(|(_, v, m)| v.as_dvec3().length() * f64::from(*m))
+        .sum();
+    for step in 1..=1000u32 {
+        sim.step();
+        let p: glam::DVec3 = es
+            .iter()
+            .zip(&pts)
+            .map(|(&e, (_, _, m))| vel(&sim, e) * f64::from(*m))
+            .sum();
+        // Equal and opposite pair forces; f32 rounding of forces and velocities only:
+        // a random walk below 3 sqrt(n) eps of the momentum scale, plus the f32 rounding of
+        // each particle's summed force (1 ulp of dt F per step, same walk).
+        let bound = 6.0 * f64::from(step).sqrt() * f64::from(f32::EPSILON) * scale.max(1.0);
+        assert!(
+            (p - p0).length() <= bound,
+            "step {step}: {:?} (bound {bound})",
+            p - p0
+        );
+    }
+
+    // Barnes-Hut through the stage: one accumulate pass on 3000 particles, against a direct
+    // f64 sum written here.
+    let (mut sim, id) = sim_with(
+        settings(mote::forces::mutual::MutualGravityMethod::BarnesHut { theta: 0.5 }),
+        0.01,
+    );
+    let big: Vec<_> = (0..3000)
+        .map(|i| {
+            let x = Vec3::new(next(), next(), next());
+            (particle(&mut sim, id, i, x, Vec3::ZERO, 1.0), x)
+        })
+        .collect();
+    sim.run_stage(MoteSystems::ClearForces);
+    sim.run_stage(MoteSystems::AccumulateForces);
+    let (mut sum_sq, mut count) = (0.0f64, 0usize);
+    for (i, &(e, xi)) in big.iter().enumerate() {
+        let mut want = glam::DVec3::ZERO;
+        for (j, &(_, xj)) in big.iter().enumerate() {
+            if i != j {
+                let d = (xi - xj).as_dvec3();
+                let r2 = d.length_squared() + 0.05f64 * 0.05;
+                want -= 0.01 * d / (r2 * r2.sqrt());
+            }
+        }
+        let got = sim.world().get::<Force>(e).unwrap().0.as_dvec3();
+        sum_sq += ((got - want).length() / want.length()).powi(2);
+        count += 1;
+    }
+    let rms = (sum_sq / count as f64).sqrt();
+    assert!(rms < 0.01, "Barnes-Hut RMS relative error {rms}");
+}

@@ -56,7 +56,7 @@ fn a_user_force_in_the_accumulate_stage_moves_particles() {
                 f.0 += Vec3::new(2.0, 0.0, 0.0);
             }
         })
-        .after(mote::forces::accumulate_linear_forces),
+        .after(mote::BuiltinForceSystems),
     );
     sim.step();
     let a = 4.0f32;
@@ -77,7 +77,7 @@ fn user_system_ordered_in_a_stage_passes_the_ambiguity_check() {
                 }
             })
             .in_set(MoteSystems::AccumulateForces)
-            .after(mote::forces::accumulate_spring_forces),
+            .after(mote::BuiltinForceSystems),
         );
     })
     .expect("an ordered user force is not ambiguous");

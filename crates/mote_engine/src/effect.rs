@@ -126,6 +126,17 @@ impl EffectSettings {
         v.each("forces", &self.forces, |v, f| f.validate(v));
         v.each("fields", &self.fields, |v, f| f.validate(v));
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
+        let mutual = self
+            .forces
+            .iter()
+            .filter(|f| matches!(f, ForceSettings::MutualGravity(_)))
+            .count();
+        if mutual > 1 {
+            v.fail(
+                "forces",
+                format!("at most one MutualGravity per effect (got {mutual})"),
+            );
+        }
         if v.is_clean() {
             // Each force is finite; their sums must be too (two stiffnesses of 3e38 are not).
             let f = LinearForces::compile(&self.forces);
@@ -444,6 +455,8 @@ pub struct EffectParams {
     pub forces: LinearForces,
     /// Point gravity wells.
     pub point_gravity: Vec<crate::forces::PointGravity>,
+    /// Mutual gravity between the effect's particles, if any.
+    pub mutual_gravity: Option<crate::forces::MutualGravitySettings>,
     /// Velocity fields with their noise generators built.
     pub fields: CompiledFields,
     /// Colliders.
@@ -484,6 +497,10 @@ impl EffectParams {
                     _ => None,
                 })
                 .collect(),
+            mutual_gravity: settings.forces.iter().find_map(|f| match f {
+                ForceSettings::MutualGravity(g) => Some(*g),
+                _ => None,
+            }),
             fields: CompiledFields::compile(&settings.fields),
             colliders: CompiledColliders::compile(&settings.colliders),
         }

@@ -51,7 +51,7 @@ pub use integrate::{Integrator, Limit, SolverSettings, StepLimits, StiffnessRate
 pub use parallel::Parallelism;
 #[cfg(feature = "bevy_app")]
 pub use plugin::MotePlugin;
-pub use schedule::{ActiveStages, MoteSchedule, MoteSystems};
+pub use schedule::{ActiveStages, BuiltinForceSystems, MoteSchedule, MoteSystems};
 pub use simulation::{FrameReport, SimClock, Simulation, StepConfig, StepError};
 pub use validate::{Issue, ValidationErrors};
 

@@ -63,6 +63,13 @@ impl MoteSystems {
     ];
 }
 
+/// The built-in systems of [`MoteSystems::AccumulateForces`] (per-particle forces, spring
+/// networks, mutual gravity). Order a user force against them with
+/// `.after(BuiltinForceSystems)`, so that both adding into [`Force`](crate::Force) stays
+/// deterministic and bevy's ambiguity check stays clean.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct BuiltinForceSystems;
+
 /// Which stages run when the schedule runs: a set of stages. A step runs the schedule several
 /// times with different sets (see [`crate::step`]); [`Simulation::run_stage`](crate::Simulation::run_stage)
 /// runs one stage, for headless tests.
@@ -149,14 +156,16 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     // Clear forces.
     schedule.add_systems(forces::clear_forces.in_set(MoteSystems::ClearForces));
 
-    // Accumulate forces: gravity, drag and springs to fixed points in one pass per particle;
-    // then the springs of spring networks.
+    // Accumulate forces: gravity, drag, springs to fixed points and point gravity in one pass
+    // per particle; then the springs of spring networks; then mutual gravity.
     schedule.add_systems(
         (
             forces::accumulate_linear_forces,
             forces::accumulate_spring_forces,
+            forces::accumulate_mutual_gravity,
         )
             .chain()
+            .in_set(BuiltinForceSystems)
             .in_set(MoteSystems::AccumulateForces),
     );
 

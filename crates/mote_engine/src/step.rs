@@ -14,7 +14,7 @@
 //! Lifecycle                                once
 //! ```
 //!
-//! [`Simulation`](crate::Simulation) and [`MotePlugin`](crate::MotePlugin) both step through
+//! [`Simulation`](crate::Simulation) and `MotePlugin` (feature `bevy_app`) both step through
 //! [`run_step`]; `run` runs the schedule once on the world.
 
 use bevy_ecs::prelude::*;

@@ -11,12 +11,14 @@
 //! |---|---|---|
 //! | gravity | `m g` | [`gravity_force`] |
 //! | point gravity | `-GM m (x - x0) / (|x - x0|^2 + eps^2)^(3/2)` | [`PointGravity`] |
+//! | mutual gravity | `-G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^(3/2)`, every pair | [`mutual`], [`MutualGravitySettings`] |
 //! | drag | `-D (v - v_wind)` | [`drag_force`] |
 //! | spring to a fixed point | `-K (x - x0)` | [`anchor_spring_force`] |
 //! | spring between particles | `-K (|d|/L - 1) u - D (w.u) u` | [`pair_spring_force`], [`SpringNetwork`] |
 
 mod drag;
 mod gravity;
+mod interact;
 pub mod mutual;
 mod network;
 mod point_gravity;
@@ -24,6 +26,7 @@ mod spring;
 
 pub use drag::drag_force;
 pub use gravity::gravity_force;
+pub use interact::{MutualGravitySettings, MutualScratch, accumulate_mutual_gravity};
 pub use network::{
     Anchor, NetworkError, Spring, SpringNetwork, SpringNode, accumulate_spring_forces,
     attach_spring_network,
@@ -61,6 +64,9 @@ pub enum ForceSettings {
     /// Gravity toward a fixed point: `F = -GM m (x - x0) / (|x - x0|^2 + eps^2)^(3/2)`
     /// ([`PointGravity`]).
     PointGravity(PointGravity),
+    /// Gravity between every pair of the effect's particles, equal and opposite, by direct
+    /// summation or Barnes-Hut ([`MutualGravitySettings`]). At most one per effect.
+    MutualGravity(MutualGravitySettings),
     /// Zero-rest-length spring pulling every particle toward a fixed point, with simple
     /// damping: `F = -K (x - anchor) - D v`. The notes' spring test problem.
     Spring {
@@ -86,6 +92,7 @@ impl ForceSettings {
                 v.non_negative("coefficient", coefficient.into());
                 v.finite_vec3("wind", wind);
             }
+            ForceSettings::MutualGravity(g) => v.field("MutualGravity", |v| g.validate(v)),
             ForceSettings::PointGravity(p) => v.field("PointGravity", |v| {
                 v.finite_vec3("center", p.center);
                 v.non_negative("gm", p.gm.into());
@@ -140,8 +147,8 @@ impl LinearForces {
                     out.drag += coefficient;
                     out.drag_wind += coefficient * wind;
                 }
-                // Not linear: compiled separately ([`PointGravity`]).
-                ForceSettings::PointGravity(_) => {}
+                // Not linear: compiled separately.
+                ForceSettings::PointGravity(_) | ForceSettings::MutualGravity(_) => {}
                 ForceSettings::Spring {
                     anchor,
                     stiffness,

@@ -1,0 +1,101 @@
+//! Forces between the particles of one effect: mutual gravity, added in the accumulate-forces
+//! stage from the kernels of [`super::mutual`].
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::mutual::{MutualGravityMethod, mutual_gravity_forces};
+use crate::components::{EffectId, Force, Mass, ParticleId, Position};
+use crate::effect::EffectTable;
+use crate::integrate::IntegrationPasses;
+use crate::validate::Validator;
+
+/// Gravity between every pair of an effect's particles:
+/// `F_i = -G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^(3/2)`, equal and opposite
+/// (see [`super::mutual`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MutualGravitySettings {
+    /// Gravitational constant `G` (m^3/(kg s^2)), >= 0. Game scenes use a large `G` with
+    /// modest masses (the physical one is 6.674e-11).
+    pub g: f32,
+    /// Plummer softening `eps` (m), >= 0. Default 0.01.
+    #[serde(default = "default_softening")]
+    pub softening: f32,
+    /// Direct summation, Barnes-Hut, or chosen by particle count. Default `Auto`.
+    #[serde(default)]
+    pub method: MutualGravityMethod,
+}
+
+fn default_softening() -> f32 {
+    0.01
+}
+
+impl MutualGravitySettings {
+    /// Checks the values.
+    pub fn validate(&self, v: &mut Validator) {
+        v.non_negative("g", self.g.into());
+        v.non_negative("softening", self.softening.into());
+        v.field("method", |v| self.method.validate(v));
+    }
+}
+
+/// Gathered particles of one effect, in particle-id order.
+#[derive(Default)]
+pub struct MutualScratch {
+    rows: Vec<(ParticleId, Entity, Vec3, f32)>,
+    x: Vec<Vec3>,
+    m: Vec<f32>,
+    f: Vec<Vec3>,
+}
+
+/// Accumulate-forces stage, built-in part: mutual gravity within each effect that has it.
+/// Particles are taken in [`ParticleId`] order, so the sums (and the state) are the same
+/// whatever the storage order. Reads position and mass; writes force.
+pub fn accumulate_mutual_gravity(
+    particles: Query<(Entity, &ParticleId, &Position, &Mass, &EffectId)>,
+    mut forces: Query<&mut Force>,
+    table: Res<EffectTable>,
+    passes: Res<IntegrationPasses>,
+    mut scratch: Local<MutualScratch>,
+) {
+    let effects: Vec<(EffectId, MutualGravitySettings)> = table
+        .iter()
+        .filter_map(|(id, slot)| slot.params.mutual_gravity.map(|g| (id, g)))
+        .filter(|(id, _)| passes.wants_forces(id.index()))
+        .collect();
+    if effects.is_empty() {
+        return;
+    }
+    let s = &mut *scratch;
+    for (effect, settings) in effects {
+        s.rows.clear();
+        s.rows.extend(
+            particles
+                .iter()
+                .filter(|(.., e)| **e == effect)
+                .map(|(entity, id, x, m, _)| (*id, entity, x.0, m.0)),
+        );
+        s.rows.sort_unstable_by_key(|r| r.0);
+        s.x.clear();
+        s.m.clear();
+        s.x.extend(s.rows.iter().map(|r| r.2));
+        s.m.extend(s.rows.iter().map(|r| r.3));
+        s.f.clear();
+        s.f.resize(s.x.len(), Vec3::ZERO);
+        mutual_gravity_forces(
+            settings.method,
+            &s.x,
+            &s.m,
+            f64::from(settings.g),
+            settings.softening,
+            &mut s.f,
+        );
+        for (row, f) in s.rows.iter().zip(&s.f) {
+            if let Ok(mut force) = forces.get_mut(row.1) {
+                force.0 += *f;
+            }
+        }
+    }
+}
