@@ -75,6 +75,9 @@ pub struct EffectSettings {
     /// Colliders, resolved in order. Default none.
     #[serde(default)]
     pub colliders: Vec<ColliderSettings>,
+    /// Ropes, cloths and orbiters, built when the effect first loads. Default none.
+    #[serde(default)]
+    pub structures: Vec<crate::forces::structures::StructureSettings>,
 }
 
 fn default_dt() -> f64 {
@@ -102,6 +105,7 @@ impl Default for EffectSettings {
             forces: Vec::new(),
             fields: Vec::new(),
             colliders: Vec::new(),
+            structures: Vec::new(),
         }
     }
 }
@@ -126,6 +130,7 @@ impl EffectSettings {
         v.each("forces", &self.forces, |v, f| f.validate(v));
         v.each("fields", &self.fields, |v, f| f.validate(v));
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
+        v.each("structures", &self.structures, |v, s| s.validate(v));
         let mutual = self
             .forces
             .iter()
@@ -168,14 +173,20 @@ impl EffectSettings {
     /// and adds the spring networks).
     #[must_use]
     pub fn stiffness_rates(&self) -> StiffnessRates {
+        let structures = self
+            .structures
+            .iter()
+            .fold(StiffnessRates::default(), |r, s| r.max(s.rates()));
         if self.emitters.is_empty() {
-            return StiffnessRates::default();
+            return structures;
         }
-        self.rates_at_mass(
-            self.emitters
-                .iter()
-                .map(|e| f64::from(e.mass.min()))
-                .fold(f64::INFINITY, f64::min),
+        structures.max(
+            self.rates_at_mass(
+                self.emitters
+                    .iter()
+                    .map(|e| f64::from(e.mass.min()))
+                    .fold(f64::INFINITY, f64::min),
+            ),
         )
     }
 
@@ -183,6 +194,17 @@ impl EffectSettings {
     #[must_use]
     pub fn rates_at_mass(&self, m: f64) -> StiffnessRates {
         let forces = LinearForces::compile(&self.forces);
+        // Repulsion acts along a collider's normal, on top of the isotropic springs.
+        let (penalty_k, penalty_d) = self
+            .forces
+            .iter()
+            .filter_map(|f| match f {
+                ForceSettings::Repulsion(p) if !self.colliders.is_empty() => {
+                    Some((f64::from(p.stiffness_bound()), f64::from(p.damping())))
+                }
+                _ => None,
+            })
+            .fold((0.0, 0.0), |(k, d), (pk, pd)| (k + pk, d + pd));
         let wind: f64 = self
             .fields
             .iter()
@@ -193,10 +215,20 @@ impl EffectSettings {
         if !(m.is_finite() && m > 0.0) {
             return StiffnessRates::default();
         }
-        StiffnessRates::uniform(
+        let rates = StiffnessRates::uniform(
             f64::from(forces.stiffness) / m,
             (f64::from(forces.drag) + wind) / m,
-        )
+        );
+        if penalty_k > 0.0 || penalty_d > 0.0 {
+            // Only the normal mode feels the penalty force's damping.
+            StiffnessRates {
+                omega2: rates.omega2 + penalty_k / m,
+                damping: rates.damping + penalty_d / m,
+                damping_min: rates.damping_min,
+            }
+        } else {
+            rates
+        }
     }
 
     /// The advisor's verdict for this effect's integrator, dt and substeps at `rates`.
@@ -455,6 +487,8 @@ pub struct EffectParams {
     pub forces: LinearForces,
     /// Point gravity wells.
     pub point_gravity: Vec<crate::forces::PointGravity>,
+    /// Repulsion forces from the colliders.
+    pub repulsion: Vec<crate::forces::penalty::PenaltyForm>,
     /// Mutual gravity between the effect's particles, if any.
     pub mutual_gravity: Option<crate::forces::MutualGravitySettings>,
     /// Velocity fields with their noise generators built.
@@ -501,6 +535,14 @@ impl EffectParams {
                 ForceSettings::MutualGravity(g) => Some(*g),
                 _ => None,
             }),
+            repulsion: settings
+                .forces
+                .iter()
+                .filter_map(|f| match f {
+                    ForceSettings::Repulsion(p) => Some(*p),
+                    _ => None,
+                })
+                .collect(),
             fields: CompiledFields::compile(&settings.fields),
             colliders: CompiledColliders::compile(&settings.colliders),
         }

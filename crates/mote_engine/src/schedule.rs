@@ -146,6 +146,8 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
         (
             crate::effect::sync_effect_table,
             integrate::convert_staggered_velocities,
+            forces::structures::spawn_structures,
+            forces::structures::move_pins,
             emit::sync_emitters,
             emit::emit_particles,
         )

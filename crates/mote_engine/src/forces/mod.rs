@@ -10,6 +10,7 @@
 //! | force | formula | module |
 //! |---|---|---|
 //! | gravity | `m g` | [`gravity_force`] |
+//! | repulsion from colliders | `-K y`, `max(0, -K (y - y0) - D vn)`, `max(0, K (1/y - 1/y0) - D vn)` | [`penalty`] |
 //! | point gravity | `-GM m (x - x0) / (|x - x0|^2 + eps^2)^(3/2)` | [`PointGravity`] |
 //! | mutual gravity | `-G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^(3/2)`, every pair | [`mutual`], [`MutualGravitySettings`] |
 //! | drag | `-D (v - v_wind)` | [`drag_force`] |
@@ -21,8 +22,10 @@ mod gravity;
 mod interact;
 pub mod mutual;
 mod network;
+pub mod penalty;
 mod point_gravity;
 mod spring;
+pub mod structures;
 
 pub use drag::drag_force;
 pub use gravity::gravity_force;
@@ -61,6 +64,11 @@ pub enum ForceSettings {
         #[serde(default)]
         wind: Vec3,
     },
+    /// Repulsion (penalty) force from each of the effect's colliders, by signed distance `y`
+    /// and normal velocity ([`penalty::PenaltyForm`]: the notes' three forms, clamped so they
+    /// never pull inward). Prefer the collide stage's response for hard contact; use this for
+    /// soft cushioning.
+    Repulsion(penalty::PenaltyForm),
     /// Gravity toward a fixed point: `F = -GM m (x - x0) / (|x - x0|^2 + eps^2)^(3/2)`
     /// ([`PointGravity`]).
     PointGravity(PointGravity),
@@ -93,6 +101,7 @@ impl ForceSettings {
                 v.finite_vec3("wind", wind);
             }
             ForceSettings::MutualGravity(g) => v.field("MutualGravity", |v| g.validate(v)),
+            ForceSettings::Repulsion(p) => v.field("Repulsion", |v| p.validate(v)),
             ForceSettings::PointGravity(p) => v.field("PointGravity", |v| {
                 v.finite_vec3("center", p.center);
                 v.non_negative("gm", p.gm.into());
@@ -148,7 +157,9 @@ impl LinearForces {
                     out.drag_wind += coefficient * wind;
                 }
                 // Not linear: compiled separately.
-                ForceSettings::PointGravity(_) | ForceSettings::MutualGravity(_) => {}
+                ForceSettings::PointGravity(_)
+                | ForceSettings::MutualGravity(_)
+                | ForceSettings::Repulsion(_) => {}
                 ForceSettings::Spring {
                     anchor,
                     stiffness,
@@ -248,6 +259,12 @@ pub fn accumulate_linear_forces(
                         f.0 += p.forces.eval(x.0, v.0, m.0);
                         for well in &p.point_gravity {
                             f.0 += well.force(x.0, m.0);
+                        }
+                        for form in &p.repulsion {
+                            for plane in &p.colliders.planes {
+                                let n = plane.normal;
+                                f.0 += form.force(plane.signed_distance(x.0), v.0.dot(n), n);
+                            }
                         }
                     }
                 }

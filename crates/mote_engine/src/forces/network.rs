@@ -173,6 +173,16 @@ impl SpringNetwork {
         &self.anchors
     }
 
+    /// Moves anchor `i` to `point` (a pin following a target); out-of-range or non-finite
+    /// points change nothing.
+    pub fn set_anchor_point(&mut self, i: u32, point: Vec3) {
+        if let Some(a) = self.anchors.get_mut(i as usize)
+            && point.is_finite()
+        {
+            a.point = point;
+        }
+    }
+
     /// The network's forces at the given node states (N), added into `out[i]` for node `i`.
     pub fn forces(&self, x: &[Vec3], v: &[Vec3], out: &mut [Vec3]) {
         self.forces_where(x, v, |_| true, out);
