@@ -426,3 +426,62 @@ fn mutual_gravity_conserves_momentum_and_barnes_hut_matches_direct() {
     let rms = (sum_sq / count as f64).sqrt();
     assert!(rms < 0.01, "Barnes-Hut RMS relative error {rms}");
 }
+
+#[test]
+fn an_attractor_entity_pulls_and_a_particle_attractor_pulls_back() {
+    use mote::forces::Attractor;
+    // A heavy particle (the attractor, in another effect so it is moved but not self-pulled)
+    // and a light one orbiting it: G M = 1, r = 1, light speed 1.
+    let dt = TAU / 1000.0;
+    let mut sim = Simulation::new(StepConfig {
+        dt,
+        max_steps_per_frame: 8,
+    })
+    .unwrap();
+    let (_, light_fx) = sim
+        .spawn_effect(EffectSettings {
+            integrator: Integrator::SymplecticEuler,
+            ..Default::default()
+        })
+        .unwrap();
+    let (_, heavy_fx) = sim
+        .spawn_effect(EffectSettings {
+            integrator: Integrator::SymplecticEuler,
+            ..Default::default()
+        })
+        .unwrap();
+    sim.run_stage(MoteSystems::Emit);
+    let (big, small) = (1000.0f32, 1.0f32);
+    let light = particle(&mut sim, light_fx, 0, Vec3::X, Vec3::Y, small);
+    let heavy = particle(
+        &mut sim,
+        heavy_fx,
+        1,
+        Vec3::ZERO,
+        Vec3::Y * -(small / big),
+        big,
+    );
+    sim.world_mut().entity_mut(heavy).insert(Attractor {
+        effect: light_fx,
+        gm: 1.0,
+        softening: 0.0,
+    });
+    let p0 = f64::from(small) * vel(&sim, light) + f64::from(big) * vel(&sim, heavy);
+    for _ in 0..1000 {
+        sim.step();
+        // The light particle stays on its orbit about the (slowly moving) heavy one.
+        let r = (pos(&sim, light) - pos(&sim, heavy)).length();
+        assert!((r - 1.0).abs() < 0.05, "r = {r}");
+    }
+    // The heavy one was pulled back: total momentum kept (f32 rounding walk).
+    let p1 = f64::from(small) * vel(&sim, light) + f64::from(big) * vel(&sim, heavy);
+    assert!((p1 - p0).length() <= 6.0 * 1000f64.sqrt() * f64::from(f32::EPSILON) * 2.0);
+    assert!(vel(&sim, heavy).length() > 0.0);
+    // Despawning the attractor stops the pull: the light particle flies straight.
+    sim.world_mut().despawn(heavy);
+    let v = vel(&sim, light);
+    for _ in 0..10 {
+        sim.step();
+    }
+    assert_eq!(vel(&sim, light), v);
+}

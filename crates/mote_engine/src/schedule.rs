@@ -165,6 +165,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             forces::accumulate_linear_forces,
             forces::accumulate_spring_forces,
             forces::accumulate_mutual_gravity,
+            forces::accumulate_attractors,
         )
             .chain()
             .in_set(BuiltinForceSystems)

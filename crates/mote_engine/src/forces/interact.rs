@@ -99,3 +99,46 @@ pub fn accumulate_mutual_gravity(
         }
     }
 }
+
+/// Makes any entity with a [`Position`] a gravity well for the particles of `effect`: each
+/// particle feels `-GM m (x - x_a) / (|x - x_a|^2 + eps^2)^(3/2)` toward the entity's current
+/// position (a character, the mouse, another particle). If the entity is a particle itself
+/// (it has [`Force`] and [`Mass`]), it receives the opposite of every pull, so momentum is
+/// conserved; then `gm` should be `G M` of its mass. When the entity is despawned, the
+/// attraction stops.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct Attractor {
+    /// The effect whose particles are attracted.
+    pub effect: EffectId,
+    /// Strength `G M` (m^3/s^2).
+    pub gm: f32,
+    /// Softening `eps` (m).
+    pub softening: f32,
+}
+
+/// Accumulate-forces stage, built-in part: the pulls of every [`Attractor`] on its effect's
+/// particles, and their reactions on attractors that are particles.
+#[allow(clippy::type_complexity)]
+pub fn accumulate_attractors(
+    attractors: Query<(Entity, &Attractor, &Position)>,
+    mut particles: Query<(Entity, &Position, &Mass, &EffectId, &mut Force)>,
+    passes: Res<IntegrationPasses>,
+) {
+    for (source, attractor, at) in &attractors {
+        if !passes.wants_forces(attractor.effect.index()) {
+            continue;
+        }
+        let mut reaction = Vec3::ZERO;
+        for (entity, x, m, effect, mut force) in &mut particles {
+            if *effect != attractor.effect || entity == source {
+                continue;
+            }
+            let f = super::point_gravity_force(attractor.gm, attractor.softening, x.0 - at.0, m.0);
+            force.0 += f;
+            reaction -= f;
+        }
+        if let Ok((.., mut force)) = particles.get_mut(source) {
+            force.0 += reaction;
+        }
+    }
+}

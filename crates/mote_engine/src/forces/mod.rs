@@ -29,7 +29,10 @@ pub mod structures;
 
 pub use drag::drag_force;
 pub use gravity::gravity_force;
-pub use interact::{MutualGravitySettings, MutualScratch, accumulate_mutual_gravity};
+pub use interact::{
+    Attractor, MutualGravitySettings, MutualScratch, accumulate_attractors,
+    accumulate_mutual_gravity,
+};
 pub use network::{
     Anchor, NetworkError, Spring, SpringNetwork, SpringNode, accumulate_spring_forces,
     attach_spring_network,
