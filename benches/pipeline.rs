@@ -6,13 +6,27 @@
 //! - `drag/<method>`: gravity and drag at 100k particles, stepped by each integrator (its
 //!   extra force passes included);
 //! - `spring_grid/100x100/<method>`: one step of a 100 x 100 cloth-like spring grid
-//!   (`K/m ~ 1e6 1/s^2`, dt = 1/60 s) by the implicit methods (Newton + conjugate gradients).
+//!   (`K/m ~ 1e6 1/s^2`, dt = 1/60 s) by the implicit methods (Newton + conjugate gradients);
+//! - `cloth_springs/100x100`: one force pass over that grid's 29 601 springs, through the
+//!   clear- and accumulate-forces stages (`accumulate`) and as the bare network kernel
+//!   (`kernel`), throughput in springs;
+//! - `mutual_gravity/direct/2000`, `mutual_gravity/barnes_hut/100000` (theta 0.5): one engine
+//!   step (`step`) and one call of the bare kernel (`kernel`) on particles uniform in the unit
+//!   ball. Barnes-Hut at 100k takes about a second per call on 2 cores, so that group takes
+//!   10 flat samples of one iteration each (about 25 s with its warm-up).
 //!
 //! `cargo bench --bench pipeline`; `mote bench` runs the same scenes and writes JSON.
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{
+    BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
+};
 use mote::Integrator;
-use mote_bench::{Baseline, Scenario, build_simulation, spring_grid};
+use mote::Vec3;
+use mote::forces::mutual::{MutualGravityMethod, mutual_gravity_forces};
+use mote_bench::{
+    Baseline, GRAVITY_BENCH_G, GRAVITY_BENCH_SOFTENING, Scenario, ball_particles, build_simulation,
+    force_pass, mutual_gravity_scene, spring_grid, spring_network_inputs,
+};
 use std::time::Duration;
 
 const PARTICLES: [usize; 2] = [100_000, 1_000_000];
@@ -76,5 +90,71 @@ fn grid(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, pipeline, integrators, grid);
+fn cloth_springs(c: &mut Criterion) {
+    let (mut sim, _) = spring_grid(Integrator::SymplecticEuler, 100);
+    let (network, x, v) = spring_network_inputs(&mut sim);
+    let mut group = c.benchmark_group("cloth_springs/100x100");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(3))
+        .throughput(Throughput::Elements(network.springs().len() as u64));
+    group.bench_function("accumulate", |b| b.iter(|| force_pass(&mut sim)));
+    let mut out = vec![Vec3::ZERO; x.len()];
+    group.bench_function("kernel", |b| {
+        b.iter(|| {
+            out.fill(Vec3::ZERO);
+            network.forces(std::hint::black_box(&x), &v, &mut out);
+        });
+    });
+    group.finish();
+}
+
+fn mutual_gravity(c: &mut Criterion) {
+    mote::parallel::init_compute_pool();
+    for (name, method, n, secs) in [
+        ("direct", MutualGravityMethod::Direct, 2000, 3),
+        (
+            "barnes_hut",
+            MutualGravityMethod::BarnesHut { theta: 0.5 },
+            100_000,
+            12,
+        ),
+    ] {
+        let mut group = c.benchmark_group(format!("mutual_gravity/{name}/{n}"));
+        group
+            .sample_size(10)
+            .sampling_mode(SamplingMode::Flat)
+            .warm_up_time(Duration::from_secs(1))
+            .measurement_time(Duration::from_secs(secs))
+            .throughput(Throughput::Elements(n as u64));
+        let mut sim = mutual_gravity_scene(method, n);
+        group.bench_function("step", |b| b.iter(|| sim.step()));
+        drop(sim);
+        let (x, m) = ball_particles(n, 1);
+        let mut out = vec![Vec3::ZERO; n];
+        group.bench_function("kernel", |b| {
+            b.iter(|| {
+                out.fill(Vec3::ZERO);
+                mutual_gravity_forces(
+                    method,
+                    std::hint::black_box(&x),
+                    &m,
+                    f64::from(GRAVITY_BENCH_G),
+                    GRAVITY_BENCH_SOFTENING,
+                    &mut out,
+                );
+            });
+        });
+        group.finish();
+    }
+}
+
+criterion_group!(
+    benches,
+    pipeline,
+    integrators,
+    grid,
+    cloth_springs,
+    mutual_gravity
+);
 criterion_main!(benches);

@@ -456,3 +456,270 @@ pub fn measure_spring_grid(integrator: Integrator, side: usize, steps: usize) ->
         unconverged: after.unconverged - before.unconverged,
     }
 }
+
+/// One cloth-spring benchmark result: the cost of evaluating a spring network's forces,
+/// through the engine's force stages and as the bare kernel.
+#[derive(Clone, Debug, Serialize)]
+pub struct SpringRecord {
+    /// Record kind: always `"cloth_springs"`.
+    pub bench: &'static str,
+    /// Nodes per side of the grid.
+    pub side: usize,
+    /// Nodes (particles), `side^2`.
+    pub nodes: usize,
+    /// Springs (structural along rows and columns, shear along one diagonal).
+    pub springs: usize,
+    /// Timed force passes.
+    pub passes: usize,
+    /// Wall time of one force pass through the engine (ms): the clear-forces and
+    /// accumulate-forces stages (gather of node states, every spring and anchor, gravity,
+    /// scatter into the force components, schedule overhead).
+    pub ms_per_force_pass: f64,
+    /// Springs evaluated per second through the engine's force stages (1/s):
+    /// `springs * passes / seconds`.
+    pub springs_per_second: f64,
+    /// Wall time of the bare kernel [`SpringNetwork::forces`] on the same states (ms).
+    pub kernel_ms_per_pass: f64,
+    /// Springs evaluated per second by the bare kernel (1/s).
+    pub kernel_springs_per_second: f64,
+}
+
+/// A copy of a scene's (first) spring network and its node states (positions, velocities) in
+/// node order: the bare kernel's inputs.
+#[must_use]
+pub fn spring_network_inputs(sim: &mut Simulation) -> (SpringNetwork, Vec<Vec3>, Vec<Vec3>) {
+    let w = sim.world_mut();
+    let network = {
+        let mut q = w.query::<&SpringNetwork>();
+        q.iter(w).next().expect("the grid has a network").clone()
+    };
+    let mut q = w.query::<(&Position, &Velocity)>();
+    let (x, v) = network
+        .nodes()
+        .iter()
+        .map(|&e| {
+            let (x, v) = q.get(w, e).expect("grid nodes are particles");
+            (x.0, v.0)
+        })
+        .unzip();
+    (network, x, v)
+}
+
+/// One force pass of a scene through the engine: the clear-forces then the accumulate-forces
+/// stage.
+pub fn force_pass(sim: &mut Simulation) {
+    sim.run_stage(mote_engine::MoteSystems::ClearForces);
+    sim.run_stage(mote_engine::MoteSystems::AccumulateForces);
+}
+
+/// The spring-evaluation cost of the [`spring_grid`] cloth at `side x side` nodes
+/// (`(side - 1) (3 side - 1)` springs, 29 601 at 100 x 100): `passes` force passes
+/// ([`force_pass`]) timed after 2 warm-up passes, then as many calls of the bare kernel
+/// [`SpringNetwork::forces`]. The grid is built for symplectic Euler but never integrated
+/// (it is too stiff for an explicit method at 1/60 s), so every pass sees the same states.
+/// For the cost of a whole implicit step see [`measure_spring_grid`].
+#[must_use]
+pub fn measure_cloth_springs(side: usize, passes: usize) -> SpringRecord {
+    let passes = passes.max(1);
+    let (mut sim, _) = spring_grid(Integrator::SymplecticEuler, side);
+    let side = side.max(2);
+    for _ in 0..2 {
+        force_pass(&mut sim);
+    }
+    let start = Instant::now();
+    for _ in 0..passes {
+        force_pass(&mut sim);
+    }
+    let engine = start.elapsed().as_secs_f64();
+    let (network, x, v) = spring_network_inputs(&mut sim);
+    let springs = network.springs().len();
+    let mut out = vec![Vec3::ZERO; x.len()];
+    let mut kernel_pass = || {
+        out.fill(Vec3::ZERO);
+        network.forces(std::hint::black_box(&x), &v, &mut out);
+        std::hint::black_box(&out);
+    };
+    for _ in 0..2 {
+        kernel_pass();
+    }
+    let start = Instant::now();
+    for _ in 0..passes {
+        kernel_pass();
+    }
+    let kernel = start.elapsed().as_secs_f64();
+    let evaluated = (springs * passes) as f64;
+    SpringRecord {
+        bench: "cloth_springs",
+        side,
+        nodes: side * side,
+        springs,
+        passes,
+        ms_per_force_pass: engine * 1e3 / passes as f64,
+        springs_per_second: evaluated / engine,
+        kernel_ms_per_pass: kernel * 1e3 / passes as f64,
+        kernel_springs_per_second: evaluated / kernel,
+    }
+}
+
+/// Gravitational constant of the mutual-gravity benchmark (m^3/(kg s^2)): small enough that
+/// the ball barely moves over a benchmark's steps.
+pub const GRAVITY_BENCH_G: f32 = 1.0e-6;
+
+/// Plummer softening of the mutual-gravity benchmark (m).
+pub const GRAVITY_BENCH_SOFTENING: f32 = 0.01;
+
+/// `n` particles uniform in the unit ball (by rejection from the cube, seeded PCG), each of
+/// mass `1/n` kg (1 kg in all): positions (m) and masses (kg).
+#[must_use]
+pub fn ball_particles(n: usize, seed: u64) -> (Vec<Vec3>, Vec<f32>) {
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(seed);
+    let mut x = Vec::with_capacity(n);
+    while x.len() < n {
+        let p = Vec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if p.length_squared() <= 1.0 {
+            x.push(p);
+        }
+    }
+    let m = vec![1.0 / n.max(1) as f32; n];
+    (x, m)
+}
+
+/// A simulation of one effect with only mutual gravity ([`GRAVITY_BENCH_G`],
+/// [`GRAVITY_BENCH_SOFTENING`], `method`), symplectic Euler at 1/60 s, holding the
+/// [`ball_particles`] (seed 1) at rest.
+#[must_use]
+pub fn mutual_gravity_scene(
+    method: mote_engine::forces::mutual::MutualGravityMethod,
+    n: usize,
+) -> Simulation {
+    let settings = EffectSettings {
+        name: "mutual gravity".into(),
+        integrator: Integrator::SymplecticEuler,
+        capacity: u32::try_from(n).unwrap_or(u32::MAX),
+        forces: vec![ForceSettings::MutualGravity(
+            mote_engine::forces::MutualGravitySettings {
+                g: GRAVITY_BENCH_G,
+                softening: GRAVITY_BENCH_SOFTENING,
+                method,
+            },
+        )],
+        ..EffectSettings::default()
+    };
+    let mut sim = Simulation::new(StepConfig::default()).expect("1/60 s is a valid dt");
+    let (_, effect) = sim.spawn_effect(settings).expect("valid settings");
+    let (x, m) = ball_particles(n, 1);
+    sim.world_mut()
+        .spawn_batch(x.into_iter().zip(m).enumerate().map(move |(i, (x, m))| {
+            ParticleBundle::new(
+                ParticleId(i as u64),
+                effect,
+                x,
+                Vec3::ZERO,
+                m,
+                BENCH_LIFETIME,
+            )
+        }));
+    sim
+}
+
+/// Report name of a mutual-gravity method (`direct`, `barnes_hut`; `Auto` as it resolves
+/// at `n` particles).
+#[must_use]
+pub fn mutual_gravity_method_name(
+    method: mote_engine::forces::mutual::MutualGravityMethod,
+    n: usize,
+) -> &'static str {
+    use mote_engine::forces::mutual::MutualGravityMethod as M;
+    match method.resolve(n) {
+        M::BarnesHut { .. } => "barnes_hut",
+        _ => "direct",
+    }
+}
+
+/// One mutual-gravity benchmark result: a whole engine step against the bare kernel.
+#[derive(Clone, Debug, Serialize)]
+pub struct GravityRecord {
+    /// Record kind: always `"mutual_gravity"`.
+    pub bench: &'static str,
+    /// Method: `direct` or `barnes_hut` (`Auto` resolved at this count).
+    pub method: &'static str,
+    /// Barnes-Hut opening angle (dimensionless); `null` for direct summation.
+    pub theta: Option<f32>,
+    /// Particles.
+    pub particles: usize,
+    /// Timed steps (and timed kernel calls).
+    pub steps: usize,
+    /// Wall time of one [`Simulation::step`] (ms): the gather of positions and masses in
+    /// particle-id order, the kernel, the scatter into the force components, integration and
+    /// the other stages.
+    pub ms_per_step: f64,
+    /// Wall time of one call of the bare kernel
+    /// [`mutual_gravity_forces`](mote_engine::forces::mutual::mutual_gravity_forces) on the
+    /// same particles (ms).
+    pub kernel_ms: f64,
+    /// `ms_per_step - kernel_ms` (ms): what the engine adds around the kernel. A difference
+    /// of two timings: where the kernel dominates (Barnes-Hut at large counts) it is within
+    /// their noise and may come out negative.
+    pub overhead_ms: f64,
+}
+
+/// Times mutual gravity on `n` particles uniform in the unit ball ([`mutual_gravity_scene`]):
+/// `steps` engine steps after 1 warm-up step, then `steps` calls of the bare kernel (after 1
+/// warm-up call) on the initial positions and masses. Barnes-Hut splits its walk over the
+/// compute pool (every core); direct summation runs on one thread.
+#[must_use]
+pub fn measure_mutual_gravity(
+    method: mote_engine::forces::mutual::MutualGravityMethod,
+    n: usize,
+    steps: usize,
+) -> GravityRecord {
+    use mote_engine::forces::mutual::{MutualGravityMethod as M, mutual_gravity_forces};
+    mote_engine::parallel::init_compute_pool();
+    let steps = steps.max(1);
+    let n = n.max(1);
+    let mut sim = mutual_gravity_scene(method, n);
+    sim.step();
+    let start = Instant::now();
+    for _ in 0..steps {
+        sim.step();
+    }
+    let engine = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
+    drop(sim);
+    let (x, m) = ball_particles(n, 1);
+    let mut out = vec![Vec3::ZERO; n];
+    let mut kernel_call = || {
+        out.fill(Vec3::ZERO);
+        mutual_gravity_forces(
+            method,
+            std::hint::black_box(&x),
+            &m,
+            f64::from(GRAVITY_BENCH_G),
+            GRAVITY_BENCH_SOFTENING,
+            &mut out,
+        );
+        std::hint::black_box(&out);
+    };
+    kernel_call();
+    let start = Instant::now();
+    for _ in 0..steps {
+        kernel_call();
+    }
+    let kernel = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
+    GravityRecord {
+        bench: "mutual_gravity",
+        method: mutual_gravity_method_name(method, n),
+        theta: match method.resolve(n) {
+            M::BarnesHut { theta } => Some(theta),
+            _ => None,
+        },
+        particles: n,
+        steps,
+        ms_per_step: engine,
+        kernel_ms: kernel,
+        overhead_ms: engine - kernel,
+    }
+}

@@ -43,7 +43,7 @@ enum Command {
     },
     /// Benchmark the per-particle pipeline (the fountain, and gravity + drag stepped by each
     /// integrator) against a fused struct-of-arrays loop; or, with --grid, the implicit solve
-    /// of a spring grid.
+    /// of a spring grid; or, with --forces, spring and mutual-gravity evaluation.
     Bench {
         /// Print one JSON object per line.
         #[arg(long)]
@@ -62,12 +62,33 @@ enum Command {
         /// each implicit method: ms per step, Newton and conjugate-gradient iterations.
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(2..=1000))]
         grid: Option<u64>,
+        /// Instead, time force evaluation: the springs of a 100 x 100 cloth (springs per
+        /// second through the force stages and as the bare kernel, 10 passes per --steps, as
+        /// one takes about a millisecond), and mutual gravity (ms per step and for the bare
+        /// kernel, --steps of each after 1 warm-up): direct summation and Barnes-Hut (theta
+        /// 0.5) at 2000 particles, and Barnes-Hut at 100000, which is timed over
+        /// min(--steps, 3) steps (each takes about a second on 2 cores).
+        #[arg(long, conflicts_with_all = ["grid", "scenario", "particles"])]
+        forces: bool,
+        /// With --forces: `small` shrinks every size (20 x 20 cloth, 200 and 2000 particles)
+        /// for quick checks and tests; `full` (the default) is the benchmark.
+        #[arg(long, value_enum, default_value_t = ForcesScale::Full, hide = true, requires = "forces")]
+        forces_scale: ForcesScale,
     },
     /// Experiments on the engine's numerics.
     Lab {
         #[command(subcommand)]
         experiment: LabCommand,
     },
+}
+
+/// Sizes of `mote bench --forces`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ForcesScale {
+    /// 100 x 100 cloth; gravity at 2000 and 100000 particles.
+    Full,
+    /// 20 x 20 cloth; gravity at 200 and 2000 particles.
+    Small,
 }
 
 #[derive(Subcommand, Debug)]
@@ -113,7 +134,10 @@ fn main() -> ExitCode {
             steps,
             scenario,
             grid,
+            forces,
+            forces_scale,
         } => match grid {
+            _ if forces => bench_forces(json, steps, forces_scale),
             Some(side) => bench_grid(json, side as usize, steps),
             None => bench(json, particles, steps, scenario.as_deref()),
         },
@@ -376,6 +400,79 @@ fn bench_grid(json: bool, side: usize, steps: usize) -> ExitCode {
             );
         }
     }
+    ExitCode::SUCCESS
+}
+
+/// `mote bench --forces`: the cloth's springs, then mutual gravity at a small count by both
+/// methods (with their ratio) and Barnes-Hut at a large count.
+fn bench_forces(json: bool, steps: usize, scale: ForcesScale) -> ExitCode {
+    use mote_engine::forces::mutual::MutualGravityMethod;
+    let (side, small_n, large_n) = match scale {
+        ForcesScale::Full => (100, 2000, 100_000),
+        ForcesScale::Small => (20, 200, 2000),
+    };
+    let steps = steps.max(1);
+    // A force pass is about 1 ms at 100 x 100: 10 per step keeps the timing above the noise.
+    let cloth = mote_bench::measure_cloth_springs(side, steps.saturating_mul(10));
+    let bh = MutualGravityMethod::BarnesHut { theta: 0.5 };
+    let gravity = [
+        mote_bench::measure_mutual_gravity(MutualGravityMethod::Direct, small_n, steps),
+        mote_bench::measure_mutual_gravity(bh, small_n, steps),
+        mote_bench::measure_mutual_gravity(bh, large_n, steps.min(3)),
+    ];
+    if json {
+        let printed =
+            print_json_line(&cloth).and_then(|()| gravity.iter().try_for_each(print_json_line));
+        if let Err(e) = printed {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+        return ExitCode::SUCCESS;
+    }
+    println!(
+        "{:<16} {:>7} {:>8} {:>7} {:>10} {:>12} {:>10} {:>12}",
+        "cloth springs",
+        "nodes",
+        "springs",
+        "passes",
+        "ms/pass",
+        "springs/s",
+        "kernel ms",
+        "kernel spr/s"
+    );
+    println!(
+        "{:<16} {:>7} {:>8} {:>7} {:>10.3} {:>12.3e} {:>10.3} {:>12.3e}",
+        format!("{0}x{0}", cloth.side),
+        cloth.nodes,
+        cloth.springs,
+        cloth.passes,
+        cloth.ms_per_force_pass,
+        cloth.springs_per_second,
+        cloth.kernel_ms_per_pass,
+        cloth.kernel_springs_per_second
+    );
+    println!();
+    println!(
+        "{:<16} {:>7} {:>10} {:>6} {:>10} {:>10} {:>11}",
+        "mutual gravity", "theta", "particles", "steps", "ms/step", "kernel ms", "overhead ms"
+    );
+    for r in &gravity {
+        println!(
+            "{:<16} {:>7} {:>10} {:>6} {:>10.3} {:>10.3} {:>11.3}",
+            r.method,
+            r.theta.map_or_else(|| "-".to_owned(), |t| t.to_string()),
+            r.particles,
+            r.steps,
+            r.ms_per_step,
+            r.kernel_ms,
+            r.overhead_ms
+        );
+    }
+    println!(
+        "direct / barnes_hut at {small_n}: {:.2} per step, {:.2} kernel",
+        gravity[0].ms_per_step / gravity[1].ms_per_step,
+        gravity[0].kernel_ms / gravity[1].kernel_ms
+    );
     ExitCode::SUCCESS
 }
 

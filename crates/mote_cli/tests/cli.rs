@@ -3,7 +3,8 @@
 //! ordered by step then id; `mote validate` prints `ok` per valid file, names line:col for a
 //! broken one and exits 1, and exits 2 on a usage error; `mote lab integrators` prints every
 //! method's measurements (a JSON array with `--json`), writes a PNG plot, and refuses a bad
-//! `--dt` with exit 1.
+//! `--dt` with exit 1; `mote bench --forces` prints the cloth-spring record and the
+//! mutual-gravity records (JSON lines with `--json`).
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -296,5 +297,132 @@ fn lab_integrators_reports_an_unwritable_output() {
     assert!(
         stderr.contains("cannot write") && !stderr.contains("panicked"),
         "{stderr}"
+    );
+}
+
+const SPRING_KEYS: [&str; 9] = [
+    "bench",
+    "side",
+    "nodes",
+    "springs",
+    "passes",
+    "ms_per_force_pass",
+    "springs_per_second",
+    "kernel_ms_per_pass",
+    "kernel_springs_per_second",
+];
+
+const GRAVITY_KEYS: [&str; 8] = [
+    "bench",
+    "method",
+    "theta",
+    "particles",
+    "steps",
+    "ms_per_step",
+    "kernel_ms",
+    "overhead_ms",
+];
+
+/// `mote bench --forces --json`: one cloth-spring line, then direct and Barnes-Hut at the
+/// small count and Barnes-Hut at the large one. Run at the hidden `--forces-scale small`
+/// (20 x 20 cloth, 200 and 2000 particles) so the debug test stays well under a second; the
+/// full sizes (100 x 100, 2000, 100000) take about 8 s in the dev profile and are the same
+/// code path.
+#[test]
+fn bench_forces_json_lines_have_every_key() {
+    let out = mote(&[
+        "bench",
+        "--forces",
+        "--json",
+        "--steps",
+        "1",
+        "--forces-scale",
+        "small",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert_eq!(lines.len(), 4, "{stdout}");
+    let cloth = &lines[0];
+    for key in SPRING_KEYS {
+        assert!(cloth.get(key).is_some(), "no {key} in {cloth}");
+    }
+    assert_eq!(cloth["bench"], "cloth_springs");
+    assert_eq!(cloth["side"], 20);
+    assert_eq!(cloth["nodes"], 400);
+    // (side - 1) (3 side - 1) structural and shear springs.
+    assert_eq!(cloth["springs"], 19 * 59);
+    // 10 force passes per --steps.
+    assert_eq!(cloth["passes"], 10);
+    for key in [
+        "ms_per_force_pass",
+        "springs_per_second",
+        "kernel_ms_per_pass",
+        "kernel_springs_per_second",
+    ] {
+        assert!(
+            cloth[key]
+                .as_f64()
+                .is_some_and(|x| x.is_finite() && x > 0.0),
+            "{key} = {}",
+            cloth[key]
+        );
+    }
+    let expected = [
+        ("direct", None, 200),
+        ("barnes_hut", Some(0.5), 200),
+        ("barnes_hut", Some(0.5), 2000),
+    ];
+    for (r, (method, theta, n)) in lines[1..].iter().zip(expected) {
+        for key in GRAVITY_KEYS {
+            assert!(r.get(key).is_some(), "no {key} in {r}");
+        }
+        assert_eq!(r["bench"], "mutual_gravity");
+        assert_eq!(r["method"], method);
+        assert_eq!(r["theta"].as_f64(), theta);
+        assert_eq!(r["particles"], n);
+        assert_eq!(r["steps"], 1);
+        for key in ["ms_per_step", "kernel_ms"] {
+            assert!(
+                r[key].as_f64().is_some_and(|x| x.is_finite() && x > 0.0),
+                "{key} = {}",
+                r[key]
+            );
+        }
+        assert!(r["overhead_ms"].as_f64().is_some_and(f64::is_finite));
+    }
+}
+
+#[test]
+fn bench_forces_prints_a_table_and_refuses_grid() {
+    let out = mote(&[
+        "bench",
+        "--forces",
+        "--steps",
+        "1",
+        "--forces-scale",
+        "small",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for text in [
+        "cloth springs",
+        "20x20",
+        "mutual gravity",
+        "barnes_hut",
+        "direct / barnes_hut at 200",
+    ] {
+        assert!(stdout.contains(text), "no {text:?} in {stdout}");
+    }
+    assert_eq!(
+        mote(&["bench", "--forces", "--grid", "10"]).status.code(),
+        Some(2)
+    );
+    assert_eq!(
+        mote(&["bench", "--forces-scale", "small"]).status.code(),
+        Some(2)
     );
 }
