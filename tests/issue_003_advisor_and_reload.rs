@@ -7,26 +7,13 @@
 //! - a network keeps stepping, finite and converged, when one of its nodes is despawned;
 //! - a hot reload between a staggered and a whole-step integrator converts the velocities.
 
+mod common;
+
 use bevy_ecs::prelude::*;
+use mote::Limit;
 use mote::prelude::*;
-use mote::{Limit, ParticleBundle};
 
-fn sim_with(settings: EffectSettings, dt: f64) -> (Simulation, EffectId) {
-    let mut sim = Simulation::new(StepConfig {
-        dt,
-        max_steps_per_frame: 8,
-    })
-    .unwrap();
-    let (_, id) = sim.spawn_effect(settings).unwrap();
-    sim.run_stage(MoteSystems::Emit);
-    (sim, id)
-}
-
-fn particle(sim: &mut Simulation, id: EffectId, i: u64, x: Vec3, v: Vec3, m: f32) -> Entity {
-    sim.world_mut()
-        .spawn(ParticleBundle::new(ParticleId(i), id, x, v, m, 1e9))
-        .id()
-}
+use common::{sim_with, spawn as particle};
 
 #[test]
 fn rates_on_one_node_add_up() {

@@ -8,28 +8,15 @@
 //! - damping along a spring leaves a spinning dumbbell's angular momentum unchanged, simple
 //!   damping removes it.
 
+mod common;
+
 use bevy_ecs::prelude::*;
-use mote::ParticleBundle;
+
 use mote::forces::{PointGravity, critical_damping_pair};
 use mote::prelude::*;
 use std::f64::consts::TAU;
 
-fn sim_with(settings: EffectSettings, dt: f64) -> (Simulation, EffectId) {
-    let mut sim = Simulation::new(StepConfig {
-        dt,
-        max_steps_per_frame: 8,
-    })
-    .unwrap();
-    let (_, id) = sim.spawn_effect(settings).unwrap();
-    sim.run_stage(MoteSystems::Emit);
-    (sim, id)
-}
-
-fn particle(sim: &mut Simulation, id: EffectId, i: u64, x: Vec3, v: Vec3, m: f32) -> Entity {
-    sim.world_mut()
-        .spawn(ParticleBundle::new(ParticleId(i), id, x, v, m, 1e9))
-        .id()
-}
+use common::{sim_with, spawn as particle};
 
 fn pos(sim: &Simulation, e: Entity) -> glam::DVec3 {
     sim.world().get::<Position>(e).unwrap().0.as_dvec3()
