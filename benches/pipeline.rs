@@ -22,10 +22,10 @@ use criterion::{
 };
 use mote::Integrator;
 use mote::Vec3;
-use mote::forces::mutual::{MutualGravityMethod, mutual_gravity_forces};
+use mote::forces::mutual::MutualGravityMethod;
 use mote_bench::{
-    Baseline, GRAVITY_BENCH_G, GRAVITY_BENCH_SOFTENING, Scenario, ball_particles, build_simulation,
-    force_pass, mutual_gravity_scene, spring_grid, spring_network_inputs,
+    Baseline, GravityKernel, Scenario, build_simulation, force_pass, mutual_gravity_scene,
+    spring_grid, spring_network_inputs,
 };
 use std::time::Duration;
 
@@ -130,21 +130,8 @@ fn mutual_gravity(c: &mut Criterion) {
         let mut sim = mutual_gravity_scene(method, n);
         group.bench_function("step", |b| b.iter(|| sim.step()));
         drop(sim);
-        let (x, m) = ball_particles(n, 1);
-        let mut out = vec![Vec3::ZERO; n];
-        group.bench_function("kernel", |b| {
-            b.iter(|| {
-                out.fill(Vec3::ZERO);
-                mutual_gravity_forces(
-                    method,
-                    std::hint::black_box(&x),
-                    &m,
-                    f64::from(GRAVITY_BENCH_G),
-                    GRAVITY_BENCH_SOFTENING,
-                    &mut out,
-                );
-            });
-        });
+        let mut kernel = GravityKernel::new(method, n);
+        group.bench_function("kernel", |b| b.iter(|| kernel.run()));
         group.finish();
     }
 }

@@ -667,6 +667,43 @@ pub struct GravityRecord {
     pub overhead_ms: f64,
 }
 
+/// The bare mutual-gravity kernel on the scene's initial state ([`ball_particles`]), as the
+/// benches call it: one evaluation per [`GravityKernel::run`].
+pub struct GravityKernel {
+    method: mote_engine::forces::mutual::MutualGravityMethod,
+    x: Vec<Vec3>,
+    m: Vec<f32>,
+    out: Vec<Vec3>,
+}
+
+impl GravityKernel {
+    /// `n` particles uniform in the unit ball.
+    #[must_use]
+    pub fn new(method: mote_engine::forces::mutual::MutualGravityMethod, n: usize) -> Self {
+        let (x, m) = ball_particles(n, 1);
+        Self {
+            method,
+            x,
+            m,
+            out: vec![Vec3::ZERO; n],
+        }
+    }
+
+    /// One evaluation of the forces (N).
+    pub fn run(&mut self) {
+        self.out.fill(Vec3::ZERO);
+        mote_engine::forces::mutual::mutual_gravity_forces(
+            self.method,
+            std::hint::black_box(&self.x),
+            &self.m,
+            f64::from(GRAVITY_BENCH_G),
+            GRAVITY_BENCH_SOFTENING,
+            &mut self.out,
+        );
+        std::hint::black_box(&self.out);
+    }
+}
+
 /// Times mutual gravity on `n` particles uniform in the unit ball ([`mutual_gravity_scene`]):
 /// `steps` engine steps after 1 warm-up step, then `steps` calls of the bare kernel (after 1
 /// warm-up call) on the initial positions and masses. Barnes-Hut splits its walk over the
@@ -677,7 +714,7 @@ pub fn measure_mutual_gravity(
     n: usize,
     steps: usize,
 ) -> GravityRecord {
-    use mote_engine::forces::mutual::{MutualGravityMethod as M, mutual_gravity_forces};
+    use mote_engine::forces::mutual::MutualGravityMethod as M;
     mote_engine::parallel::init_compute_pool();
     let steps = steps.max(1);
     let n = n.max(1);
@@ -689,20 +726,8 @@ pub fn measure_mutual_gravity(
     }
     let engine = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
     drop(sim);
-    let (x, m) = ball_particles(n, 1);
-    let mut out = vec![Vec3::ZERO; n];
-    let mut kernel_call = || {
-        out.fill(Vec3::ZERO);
-        mutual_gravity_forces(
-            method,
-            std::hint::black_box(&x),
-            &m,
-            f64::from(GRAVITY_BENCH_G),
-            GRAVITY_BENCH_SOFTENING,
-            &mut out,
-        );
-        std::hint::black_box(&out);
-    };
+    let mut kernel = GravityKernel::new(method, n);
+    let mut kernel_call = || kernel.run();
     kernel_call();
     let start = Instant::now();
     for _ in 0..steps {
