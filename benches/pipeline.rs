@@ -63,8 +63,11 @@ fn integrators(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(3))
         .throughput(Throughput::Elements(n as u64));
-    for integrator in Integrator::ALL {
-        let scenario = Scenario::Drag(integrator);
+    let scenes = Integrator::ALL
+        .map(Scenario::Drag)
+        .into_iter()
+        .chain([Scenario::DragCompensated]);
+    for scenario in scenes {
         let mut sim = build_simulation(scenario, n, false);
         group.bench_function(BenchmarkId::new(scenario.name(), "1t"), |b| {
             b.iter(|| sim.step());

@@ -271,6 +271,11 @@ impl Net {
                 stiffness: p.k as f32,
                 rest_length: p.l as f32,
                 damping: p.damping as f32,
+                damping_mode: if p.l > 0.0 {
+                    mote::SpringDamping::Along
+                } else {
+                    mote::SpringDamping::Simple
+                },
             })
             .collect();
         let anchors = fixes

@@ -39,6 +39,7 @@ fn rates_on_one_node_add_up() {
         stiffness: k,
         rest_length: 0.0,
         damping: 0.0,
+        damping_mode: mote::SpringDamping::Along,
     }];
     let net = SpringNetwork::new(vec![a, b], springs, vec![]).unwrap();
     mote::attach_spring_network(sim.world_mut(), id, net).unwrap();
@@ -67,6 +68,7 @@ fn partly_damped_networks_are_judged_at_their_undamped_modes() {
         stiffness: 1000.0,
         rest_length: 1.0,
         damping: 50.0,
+        damping_mode: mote::SpringDamping::Along,
     }];
     let net = SpringNetwork::new(vec![a, b], springs, vec![]).unwrap();
     mote::attach_spring_network(sim.world_mut(), id, net).unwrap();
@@ -172,6 +174,7 @@ fn a_network_keeps_solving_when_a_node_is_despawned() {
             stiffness: 1e4,
             rest_length: 0.1,
             damping: 0.1,
+            damping_mode: mote::SpringDamping::Along,
         })
         .collect();
     let anchors = vec![mote::Anchor {

@@ -12,6 +12,7 @@ mod common;
 
 use bevy_ecs::prelude::*;
 
+use mote::SpringDamping;
 use mote::forces::{PointGravity, critical_damping_pair};
 use mote::prelude::*;
 use std::f64::consts::TAU;
@@ -104,6 +105,7 @@ fn two_body(
         stiffness: k,
         rest_length: rest,
         damping,
+        damping_mode: SpringDamping::Along,
     }];
     let net = SpringNetwork::new(vec![a, b], springs, vec![]).unwrap();
     mote::attach_spring_network(sim.world_mut(), id, net).unwrap();
@@ -208,7 +210,7 @@ fn damping_along_the_spring_keeps_a_spinning_dumbbells_angular_momentum() {
     // keeps `x x v` exactly under central forces (the kick is along x(n), the drift along
     // v(n+1)), so the only change of angular momentum is the physics'.
     let omega = 2.0f32;
-    let angular = |rest: f32, damping: f32, k: f32| {
+    let angular = |damping_mode: SpringDamping, damping: f32| {
         let (mut sim, id) = sim_with(
             EffectSettings {
                 integrator: Integrator::SymplecticEuler,
@@ -232,13 +234,7 @@ fn damping_along_the_spring_keeps_a_spinning_dumbbells_angular_momentum() {
             Vec3::new(0.0, omega * 0.5, 0.0),
             1.0,
         );
-        let springs = vec![Spring {
-            a: 0,
-            b: 1,
-            stiffness: k,
-            rest_length: rest,
-            damping,
-        }];
+        let springs = vec![Spring::new(0, 1, 2000.0, 1.0).with_damping(damping, damping_mode)];
         let net = SpringNetwork::new(vec![a, b], springs, vec![]).unwrap();
         mote::attach_spring_network(sim.world_mut(), id, net).unwrap();
         let l = |sim: &Simulation| pos(sim, a).cross(vel(sim, a)) + pos(sim, b).cross(vel(sim, b));
@@ -248,15 +244,21 @@ fn damping_along_the_spring_keeps_a_spinning_dumbbells_angular_momentum() {
         }
         (l0, l(&sim).z)
     };
-    // Along the spring (rest length 1 m; the spring stretches under the centrifugal pull and
-    // its damping acts only on the stretch rate): a central force, angular momentum stays to
-    // f32 round-off over 480 steps.
-    let (l0, l1) = angular(1.0, 5.0, 2000.0);
+    // Along the spring (rest length 1 m, K = 2000 N; the spring stretches under the
+    // centrifugal pull and its damping acts only on the stretch rate): a central force,
+    // angular momentum stays to f32 round-off over 480 steps.
+    let (l0, l1) = angular(SpringDamping::Along, 5.0);
     assert!((l1 - l0).abs() <= 1e-5 * l0.abs(), "along: {l0} -> {l1}");
-    // Simple damping -D (v_a - v_b) (the zero-rest-length spring's) damps the rotation too:
-    // with K = 0 the relative velocity decays as exp(-2 D t / m) and so does L.
-    let (l0, l1) = angular(0.0, 0.5, 0.0);
-    assert!(l1 < 0.5 * l0, "simple: {l0} -> {l1}");
+    // Simple damping -D (v_a - v_b) on the same spring damps the rotation: the relative
+    // velocity's transverse part decays as exp(-2 D t / m) (m = 1 kg each), here over 2 s
+    // with D = 0.5 kg/s to exp(-2) = 0.135 of its start, and L with it (the stretch stays
+    // near 1 m, so L ~ mu |d|^2 omega falls the same way).
+    let (l0, l1) = angular(SpringDamping::Simple, 0.5);
+    let decay = (-2.0f64).exp();
+    assert!(
+        (l1 / l0 - decay).abs() <= 0.02 * decay,
+        "simple: {l0} -> {l1}, want ratio {decay}"
+    );
 }
 
 #[test]

@@ -32,17 +32,21 @@ pub enum Scenario {
     /// Gravity and drag only (no field, no collider), stepped by the given integrator: the
     /// cost of each method, its extra force passes included.
     Drag(Integrator),
+    /// The drag scene under symplectic Euler with compensated updates
+    /// ([`EffectSettings::compensated`]): its cost beside `drag_symplectic_euler`.
+    DragCompensated,
 }
 
 macro_rules! drag_scenarios {
     ($($i:expr),* $(,)?) => {
-        [Scenario::Fountain, Scenario::FountainNoiseless, $(Scenario::Drag($i)),*]
+        [Scenario::Fountain, Scenario::FountainNoiseless, $(Scenario::Drag($i),)* Scenario::DragCompensated]
     };
 }
 
 impl Scenario {
-    /// Every scene: the two fountains, then the drag scene for every integrator.
-    pub const ALL: [Scenario; 2 + Integrator::ALL.len()] = drag_scenarios!(
+    /// Every scene: the two fountains, then the drag scene for every integrator, then the
+    /// compensated drag scene.
+    pub const ALL: [Scenario; 3 + Integrator::ALL.len()] = drag_scenarios!(
         Integrator::ALL[0],
         Integrator::ALL[1],
         Integrator::ALL[2],
@@ -75,6 +79,7 @@ impl Scenario {
                 Integrator::BackwardEuler => "drag_backward_euler",
                 Integrator::ImplicitCompromise => "drag_implicit_compromise",
             },
+            Scenario::DragCompensated => "drag_compensated",
         }
     }
 
@@ -92,6 +97,12 @@ impl Scenario {
                 s.fields.clear();
                 s.colliders.clear();
                 s.integrator = integrator;
+            }
+            Scenario::DragCompensated => {
+                s.fields.clear();
+                s.colliders.clear();
+                s.integrator = Integrator::SymplecticEuler;
+                s.compensated = true;
             }
         }
         s
@@ -396,6 +407,7 @@ pub fn spring_grid(integrator: Integrator, side: usize) -> (Simulation, mote_eng
                     stiffness: k * len / h,
                     rest_length: len,
                     damping: 0.1 * m * 60.0,
+                    damping_mode: mote_engine::SpringDamping::Along,
                 });
             };
             if c + 1 < side {

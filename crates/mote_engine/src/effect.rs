@@ -59,6 +59,13 @@ pub struct EffectSettings {
     /// every substep below the integrator's stable limit.
     #[serde(default)]
     pub substeps: Substeps,
+    /// Compensated state updates ([`crate::integrate::compensated`]): every `x += dx` and
+    /// `v += dv` carries its exact f32 rounding error into the next, so total momentum under
+    /// pair forces (springs, mutual gravity) stays within an ulp of its scale instead of
+    /// random-walking by `sqrt(steps)` ulps, and long orbits keep their phase. Costs a few
+    /// flops per particle per step. Default false.
+    #[serde(default)]
+    pub compensated: bool,
     /// Most particles alive at once (emission stops there; a lowered capacity culls the
     /// oldest). Default 100000.
     #[serde(default = "default_capacity")]
@@ -100,6 +107,7 @@ impl Default for EffectSettings {
             integrator: Integrator::default(),
             solver: SolverSettings::default(),
             substeps: Substeps::default(),
+            compensated: false,
             capacity: DEFAULT_CAPACITY,
             emitters: Vec::new(),
             forces: Vec::new(),
@@ -475,6 +483,8 @@ pub struct EffectParams {
     pub solver: SolverSettings,
     /// Substeps.
     pub substeps: Substeps,
+    /// Compensated state updates.
+    pub compensated: bool,
     /// The step the effect is authored for (s).
     pub dt: f64,
     /// Stiffest rates of the settings' own forces.
@@ -518,6 +528,7 @@ impl EffectParams {
             scheme: Scheme::of(settings.integrator),
             solver: settings.solver,
             substeps: settings.substeps,
+            compensated: settings.compensated,
             dt: settings.dt,
             rates: settings.stiffness_rates(),
             stable_cache: None,

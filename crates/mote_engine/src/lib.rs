@@ -46,7 +46,9 @@ pub use effect::{
 };
 pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};
 pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
-pub use forces::{Anchor, ForceSettings, Spring, SpringNetwork, attach_spring_network};
+pub use forces::{
+    Anchor, ForceSettings, Spring, SpringDamping, SpringNetwork, attach_spring_network,
+};
 pub use integrate::{Integrator, Limit, SolverSettings, StepLimits, StiffnessRates, Substeps};
 pub use parallel::Parallelism;
 #[cfg(feature = "bevy_app")]

@@ -15,7 +15,7 @@
 //! | mutual gravity | `-G m_i m_j (x_i - x_j) / (|x_i - x_j|^2 + eps^2)^(3/2)`, every pair | [`mutual`], [`MutualGravitySettings`] |
 //! | drag | `-D (v - v_wind)` | [`drag_force`] |
 //! | spring to a fixed point | `-K (x - x0)` | [`anchor_spring_force`] |
-//! | spring between particles | `-K (|d|/L - 1) u - D (w.u) u` | [`pair_spring_force`], [`SpringNetwork`] |
+//! | spring between particles | `-K (|d|/L - 1) u - D (w.u) u` or `... - D w` ([`SpringDamping`]) | [`pair_spring_force`], [`SpringNetwork`] |
 
 mod drag;
 mod gravity;
@@ -39,7 +39,7 @@ pub use network::{
 };
 pub use point_gravity::{PointGravity, point_gravity_force};
 pub use spring::{
-    anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
+    SpringDamping, anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
     pair_spring_jacobian,
 };
 

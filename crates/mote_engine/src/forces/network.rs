@@ -3,9 +3,9 @@
 //! implicit integrators' solves (a sparse symmetric system, conjugate gradients).
 
 use bevy_ecs::prelude::*;
-use glam::Vec3;
+use glam::{Mat3, Vec3};
 
-use super::spring::{anchor_spring_force, pair_spring_force};
+use super::spring::{SpringDamping, anchor_spring_force, pair_spring_force, pair_spring_jacobian};
 use crate::components::{EffectId, Force, Position, Velocity};
 
 /// A spring between nodes `a` and `b` of a network ([`pair_spring_force`]).
@@ -20,8 +20,64 @@ pub struct Spring {
     pub stiffness: f32,
     /// Rest length `L` (m), >= 0.
     pub rest_length: f32,
-    /// Damping `D` (kg/s), >= 0; along the spring when `L > 0`.
+    /// Damping coefficient `D` (kg/s), >= 0; 0 for an undamped spring.
     pub damping: f32,
+    /// How the damping acts: along the spring (default) or on the whole relative velocity.
+    pub damping_mode: SpringDamping,
+}
+
+impl Spring {
+    /// An undamped spring between nodes `a` and `b` of stiffness `K` and rest length `L`.
+    #[must_use]
+    pub fn new(a: u32, b: u32, stiffness: f32, rest_length: f32) -> Self {
+        Self {
+            a,
+            b,
+            stiffness,
+            rest_length,
+            damping: 0.0,
+            damping_mode: SpringDamping::Along,
+        }
+    }
+
+    /// The spring with damping `D` (kg/s) acting as `mode` says.
+    #[must_use]
+    pub fn with_damping(self, damping: f32, mode: SpringDamping) -> Self {
+        Self {
+            damping,
+            damping_mode: mode,
+            ..self
+        }
+    }
+
+    /// The force on end `a` ([`pair_spring_force`]) at separation `d = x_a - x_b` (m) and
+    /// relative velocity `w = v_a - v_b` (m/s); end `b` feels its negative.
+    #[must_use]
+    #[inline]
+    pub fn force(&self, d: Vec3, w: Vec3) -> Vec3 {
+        pair_spring_force(
+            self.stiffness,
+            self.rest_length,
+            self.damping,
+            self.damping_mode,
+            d,
+            w,
+        )
+    }
+
+    /// The blocks `(H, C) = (-dF/dx_a, -dF/dv_a)` at separation `d`
+    /// ([`pair_spring_jacobian`]).
+    #[must_use]
+    #[inline]
+    pub fn jacobian(&self, d: Vec3) -> (Mat3, Mat3) {
+        pair_spring_jacobian(
+            self.stiffness,
+            self.rest_length,
+            self.damping,
+            self.damping_mode,
+            d,
+        )
+    }
 }
 
 /// A node held by a zero-rest-length spring to a fixed point: `F = -K (x - point) - D v`.
@@ -85,8 +141,6 @@ pub enum NetworkError {
 /// `M + c_x H + c_v C` (mass, stiffness and damping blocks, [`pair_spring_jacobian`]) is
 /// sparse, symmetric and positive definite, and is solved by preconditioned conjugate
 /// gradients without forming it.
-///
-/// [`pair_spring_jacobian`]: super::pair_spring_jacobian
 #[derive(Component, Clone, Debug, PartialEq)]
 pub struct SpringNetwork {
     nodes: Vec<Entity>,
@@ -206,13 +260,7 @@ impl SpringNetwork {
             if !(present(a) && present(b)) {
                 continue;
             }
-            let f = pair_spring_force(
-                s.stiffness,
-                s.rest_length,
-                s.damping,
-                x[a] - x[b],
-                v[a] - v[b],
-            );
+            let f = s.force(x[a] - x[b], v[a] - v[b]);
             out[a] += f;
             out[b] -= f;
         }

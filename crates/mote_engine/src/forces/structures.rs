@@ -8,6 +8,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::network::{Anchor, NetworkError, Spring, SpringNetwork, attach_spring_network};
+use super::spring::SpringDamping;
 use crate::components::{EffectId, ParticleBundle, Position};
 use crate::effect::EffectTable;
 use crate::emit::ParticleIdAllocator;
@@ -84,9 +85,13 @@ pub struct RopeSettings {
     pub mass: f32,
     /// Spring stiffness `K` (N, strain form: axial stiffness `K / L`).
     pub stiffness: f32,
-    /// Damping along each spring (kg/s), >= 0. Default 0.
+    /// Damping of each spring (kg/s), >= 0. Default 0.
     #[serde(default)]
     pub damping: f32,
+    /// How the springs damp: `Along` the spring (default; swinging is not damped, only
+    /// stretching) or `Simple` (all relative motion of neighbours).
+    #[serde(default)]
+    pub damping_mode: SpringDamping,
     /// Pin the last particle too. Default false.
     #[serde(default)]
     pub pin_end: bool,
@@ -98,7 +103,7 @@ pub struct RopeSettings {
 /// A cloth: a `columns x rows` grid of particles from `origin` along the edge vectors `u`
 /// (columns) and `v` (rows), with structural springs (grid neighbours), shear springs
 /// (diagonals) and bending springs (every second particle), all in the strain form and damped
-/// along the spring. Pins hold the given grid points (`(column, row)`).
+/// damped as `damping_mode` says. Pins hold the given grid points (`(column, row)`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClothSettings {
@@ -122,9 +127,13 @@ pub struct ClothSettings {
     /// Bending spring stiffness (N). Default 0 (none).
     #[serde(default)]
     pub bend: f32,
-    /// Damping along each spring (kg/s). Default 0.
+    /// Damping of each spring (kg/s), >= 0. Default 0.
     #[serde(default)]
     pub damping: f32,
+    /// How the springs damp: `Along` the spring (default) or `Simple` (all relative motion of
+    /// neighbours, which also damps bending and flapping).
+    #[serde(default)]
+    pub damping_mode: SpringDamping,
     /// Pinned grid points `(column, row)`. Default none.
     #[serde(default)]
     pub pins: Vec<(u32, u32)>,
@@ -310,14 +319,8 @@ impl Builder<'_> {
     }
 }
 
-fn spring(a: u32, b: u32, k: f32, xa: Vec3, xb: Vec3, damping: f32) -> Spring {
-    Spring {
-        a,
-        b,
-        stiffness: k,
-        rest_length: (xa - xb).length(),
-        damping,
-    }
+fn spring(a: u32, b: u32, k: f32, (xa, xb): (Vec3, Vec3), damping: (f32, SpringDamping)) -> Spring {
+    Spring::new(a, b, k, (xa - xb).length()).with_damping(damping.0, damping.1)
 }
 
 /// Builds a structure's particles (with infinite lifetimes) and springs into `effect`; returns
@@ -377,9 +380,8 @@ pub fn build_structure(
                         i,
                         i + 1,
                         r.stiffness,
-                        xs[i as usize],
-                        xs[i as usize + 1],
-                        r.damping,
+                        (xs[i as usize], xs[i as usize + 1]),
+                        (r.damping, r.damping_mode),
                     )
                 })
                 .collect();
@@ -411,9 +413,8 @@ pub fn build_structure(
                         idx(c0, r0),
                         idx(c1, r1),
                         k,
-                        at(c0, r0),
-                        at(c1, r1),
-                        c.damping,
+                        (at(c0, r0), at(c1, r1)),
+                        (c.damping, c.damping_mode),
                     ));
                 }
             };

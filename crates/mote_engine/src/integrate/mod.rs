@@ -49,6 +49,7 @@
 //! force passes and collide stage. [`Substeps::Auto`] picks `n` from the advisor
 //! ([`StepLimits`]) so that every substep is stable.
 
+pub mod compensated;
 mod euler;
 pub mod limits;
 pub mod newmark;
@@ -57,6 +58,7 @@ pub mod scheme;
 pub mod solve;
 mod staggered;
 
+pub use compensated::compensated_add;
 pub use euler::{forward_euler, symplectic_euler, symplectic_euler_position_first};
 pub use limits::{Limit, StepLimits, StiffnessRates};
 pub use passes::{EffectPass, IntegrationPasses, PassStatus};
@@ -349,6 +351,11 @@ pub struct SolveScratch {
     pub iteration: u32,
     /// Position at the start of the whole step (m), kept across substeps.
     pub x_step: Vec3,
+    /// Rounding error of the position updates not yet added (m), kept across steps by
+    /// [compensated](compensated) effects; zero otherwise.
+    pub carry_x: Vec3,
+    /// Rounding error of the velocity updates not yet added (m/s), as `carry_x`.
+    pub carry_v: Vec3,
 }
 
 impl SolveScratch {

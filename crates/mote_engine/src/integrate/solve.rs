@@ -9,10 +9,13 @@ use glam::{DMat3, DVec3, Vec3};
 use super::passes::{IntegrationPasses, PassStatus};
 use super::scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 use super::staggered::kick_length;
-use super::{LastStep, SolveScratch, forward_euler, staggered_symplectic_euler, symplectic_euler};
+use super::{
+    LastStep, SolveScratch, compensated_add, forward_euler, staggered_symplectic_euler,
+    symplectic_euler,
+};
 use crate::components::{EffectId, Force, Mass, Position, PreviousPosition, Velocity};
 use crate::effect::{EffectParams, EffectTable};
-use crate::forces::{SpringNetwork, SpringNode, pair_spring_force, pair_spring_jacobian};
+use crate::forces::{SpringNetwork, SpringNode};
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 
 /// What one pass found for one effect.
@@ -104,10 +107,14 @@ fn coefficients(s: &SolveForm, dt: f32, last: f32) -> (f32, f32) {
     s.coefficients(dt, last)
 }
 
-/// Writes the final state once `a` is known.
+/// Writes the final state once `a` is known. A compensated effect recomputes it as the start
+/// state plus the step's increments, with the carried rounding errors
+/// ([`super::compensated`]).
+#[allow(clippy::too_many_arguments)]
 #[inline]
 fn finish(
     s: &SolveForm,
+    compensated: bool,
     x: &mut Vec3,
     v: &mut Vec3,
     x0: Vec3,
@@ -115,10 +122,26 @@ fn finish(
     dt: f32,
     last: &mut f32,
 ) {
-    match s.finish {
-        Finish::AtSolve => {}
-        Finish::Drift => *x = x0 + dt * *v,
-        Finish::Kick => *v = sc.v0 + dt * sc.a,
+    if compensated {
+        let (cx, cv) = s.coefficients(dt, *last);
+        let dv = match s.finish {
+            Finish::Kick => dt * sc.a,
+            Finish::AtSolve | Finish::Drift => s.pv_a * dt * sc.a0 + cv * sc.a,
+        };
+        *v = compensated_add(sc.v0, dv, &mut sc.carry_v);
+        let dx = match s.finish {
+            Finish::Drift => dt * *v,
+            Finish::AtSolve | Finish::Kick => {
+                s.px_v * dt * sc.v0 + s.px_a * dt * dt * sc.a0 + cx * sc.a
+            }
+        };
+        *x = compensated_add(x0, dx, &mut sc.carry_x);
+    } else {
+        match s.finish {
+            Finish::AtSolve => {}
+            Finish::Drift => *x = x0 + dt * *v,
+            Finish::Kick => *v = sc.v0 + dt * sc.a,
+        }
     }
     if s.staggered {
         *last = dt;
@@ -149,6 +172,37 @@ fn resolved_update(cx: f32, cv: f32, da: Vec3, x: f32, v: f32) -> bool {
     }
 }
 
+/// The explicit methods with compensated updates ([`super::compensated`]): the same
+/// formulas as [`forward_euler`], [`symplectic_euler`] and [`staggered_symplectic_euler`].
+#[inline]
+fn explicit_compensated(
+    method: ExplicitMethod,
+    x: Vec3,
+    v: Vec3,
+    a: Vec3,
+    dt: f32,
+    last: &mut f32,
+    sc: &mut SolveScratch,
+) -> (Vec3, Vec3) {
+    match method {
+        ExplicitMethod::ForwardEuler => {
+            let x1 = compensated_add(x, dt * v, &mut sc.carry_x);
+            (x1, compensated_add(v, dt * a, &mut sc.carry_v))
+        }
+        ExplicitMethod::SymplecticEuler | ExplicitMethod::Staggered => {
+            let h = if method == ExplicitMethod::Staggered {
+                let h = kick_length(*last, dt);
+                *last = dt;
+                h
+            } else {
+                dt
+            };
+            let v1 = compensated_add(v, h * a, &mut sc.carry_v);
+            (compensated_add(x, dt * v1, &mut sc.carry_x), v1)
+        }
+    }
+}
+
 /// One particle, one pass.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -173,13 +227,17 @@ fn step_particle(
                 sc.x_step = *x;
             }
             let a = f / m;
-            (*x, *v) = match method {
-                ExplicitMethod::ForwardEuler => forward_euler(*x, *v, a, dt),
-                ExplicitMethod::SymplecticEuler => symplectic_euler(*x, *v, a, dt),
-                ExplicitMethod::Staggered => {
-                    let h = kick_length(*last, dt);
-                    *last = dt;
-                    staggered_symplectic_euler(*x, *v, a, h, dt)
+            (*x, *v) = if p.compensated {
+                explicit_compensated(method, *x, *v, a, dt, last, sc)
+            } else {
+                match method {
+                    ExplicitMethod::ForwardEuler => forward_euler(*x, *v, a, dt),
+                    ExplicitMethod::SymplecticEuler => symplectic_euler(*x, *v, a, dt),
+                    ExplicitMethod::Staggered => {
+                        let h = kick_length(*last, dt);
+                        *last = dt;
+                        staggered_symplectic_euler(*x, *v, a, h, dt)
+                    }
                 }
             };
         }
@@ -210,7 +268,7 @@ fn step_particle(
             let (cx, cv) = coefficients(&s, dt, *last);
             if s.is_explicit() {
                 sc.a = f / m;
-                finish(&s, x, v, *x0, sc, dt, last);
+                finish(&s, p.compensated, x, v, *x0, sc, dt, last);
                 return;
             }
             sc.iteration += 1;
@@ -232,7 +290,7 @@ fn step_particle(
                 }
                 tally.residual = tally.residual.max(rel);
                 tally.iterations = tally.iterations.max(sc.iteration);
-                finish(&s, x, v, *x0, sc, dt, last);
+                finish(&s, p.compensated, x, v, *x0, sc, dt, last);
                 return;
             }
             sc.a += da;
@@ -451,12 +509,7 @@ impl<'a> NetworkSystem<'a> {
             .springs()
             .iter()
             .map(|s| {
-                let (h, c) = pair_spring_jacobian(
-                    s.stiffness,
-                    s.rest_length,
-                    s.damping,
-                    x[s.a as usize] - x[s.b as usize],
-                );
+                let (h, c) = s.jacobian(x[s.a as usize] - x[s.b as usize]);
                 (h.as_dmat3(), c.as_dmat3())
             })
             .collect();
@@ -806,14 +859,7 @@ pub fn integrate_spring_networks(
                     if !(b.present[ia] && b.present[ib]) {
                         continue;
                     }
-                    let f = pair_spring_force(
-                        s.stiffness,
-                        s.rest_length,
-                        s.damping,
-                        b.x[ia] - b.x[ib],
-                        b.v[ia] - b.v[ib],
-                    )
-                    .length();
+                    let f = s.force(b.x[ia] - b.x[ib], b.v[ia] - b.v[ib]).length();
                     let axial = if s.rest_length > 0.0 {
                         s.stiffness / s.rest_length
                     } else {
@@ -901,6 +947,7 @@ pub fn integrate_spring_networks(
                         if b.present[j] {
                             finish(
                                 &form,
+                                p.compensated,
                                 &mut b.x[j],
                                 &mut b.v[j],
                                 b.x0[j],
