@@ -248,9 +248,9 @@ fn fused_step(
     for i in 0..position.len() {
         let (x, v, m) = (position[i], velocity[i], mass[i]);
         let force = |x: Vec3, v: Vec3| {
-            let mut f = params.forces.eval(x, v, m);
+            let mut f = params.forces.eval(x, v, m, 1.0);
             if !params.fields.fields.is_empty() {
-                f += params.fields.force(x, v);
+                f += params.fields.force(x, v, 1.0);
             }
             f
         };
@@ -268,7 +268,7 @@ fn fused_step(
                 let (xp, vp) = s.predict(x, v, f / m, dt);
                 let (cx, cv) = s.coefficients(dt, dt);
                 let k = params.forces.stiffness;
-                let d = params.forces.drag + params.fields.wind_drag();
+                let d = params.forces.drag_at(1.0) + params.fields.wind_drag();
                 let a = force(xp, vp) / (m + cx * k + cv * d);
                 s.finish(x, v, xp + cx * a, vp + cv * a, a, dt)
             }

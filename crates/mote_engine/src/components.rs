@@ -35,6 +35,24 @@ impl Default for Mass {
     }
 }
 
+/// The particle's drag relative to its effect's (dimensionless, finite, >= 0; default 1):
+/// every air drag on it, [`ForceSettings::Drag`](crate::ForceSettings::Drag) and the
+/// wind coupling of velocity fields, is `-s D (v - v_wind)` with `s` this factor and `D` the
+/// effect's coefficient. It stands for the particle's cross-section: for Stokes (linear) drag
+/// on spheres `D = 6 pi mu r`, so `s` is the radius relative to the effect's reference
+/// particle; heavier-for-their-size particles (smaller `s / m`) reach a higher terminal speed
+/// `|m g| / (s D)`. Emitters draw it from
+/// [`EmitterSettings::cross_section`](crate::EmitterSettings::cross_section). Spring damping
+/// is not air drag and does not scale.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CrossSection(pub f32);
+
+impl Default for CrossSection {
+    fn default() -> Self {
+        Self(1.0)
+    }
+}
+
 /// Force accumulator, in newtons (N).
 ///
 /// Zeroed by [`MoteSystems::ClearForces`](crate::MoteSystems::ClearForces), summed by
@@ -102,6 +120,8 @@ pub struct ParticleBundle {
     pub velocity: Velocity,
     /// Mass (kg).
     pub mass: Mass,
+    /// Drag relative to the effect's (1 by default).
+    pub cross_section: CrossSection,
     /// Force accumulator (N).
     pub force: Force,
     /// Age (s).
@@ -132,11 +152,21 @@ impl ParticleBundle {
             previous: PreviousPosition(position),
             velocity: Velocity(velocity),
             mass: Mass(mass),
+            cross_section: CrossSection::default(),
             force: Force::default(),
             age: Age(0.0),
             lifetime: Lifetime(lifetime),
             scratch: crate::integrate::SolveScratch::default(),
             last_step: crate::integrate::LastStep::default(),
+        }
+    }
+
+    /// The particle with drag factor `s` ([`CrossSection`]).
+    #[must_use]
+    pub fn with_cross_section(self, s: f32) -> Self {
+        Self {
+            cross_section: CrossSection(s),
+            ..self
         }
     }
 }

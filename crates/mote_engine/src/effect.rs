@@ -156,6 +156,7 @@ impl EffectSettings {
             let finite = f.gravity.is_finite()
                 && f.drag.is_finite()
                 && f.drag_wind.is_finite()
+                && f.damping.is_finite()
                 && f.stiffness.is_finite()
                 && f.stiffness_anchor.is_finite();
             if !finite {
@@ -176,7 +177,7 @@ impl EffectSettings {
 
     /// The stiffest rates any emitted particle can have from these settings: springs to fixed
     /// points `K/m` and all damping (drag, spring damping, wind-field coupling) `D/m`, over
-    /// the smallest emitted mass. Zero without emitters (the masses are not known yet:
+    /// each emitter's lightest mass and largest cross-section. Zero without emitters (the masses are not known yet:
     /// [`Simulation::stability`](crate::Simulation::stability) uses the live particles' masses
     /// and adds the spring networks).
     #[must_use]
@@ -188,19 +189,16 @@ impl EffectSettings {
         if self.emitters.is_empty() {
             return structures;
         }
-        structures.max(
-            self.rates_at_mass(
-                self.emitters
-                    .iter()
-                    .map(|e| f64::from(e.mass.min()))
-                    .fold(f64::INFINITY, f64::min),
-            ),
-        )
+        // The stiffest particle of each emitter: its lightest mass with its largest drag.
+        self.emitters.iter().fold(structures, |r, e| {
+            r.max(self.rates_at(f64::from(e.mass.min()), f64::from(e.cross_section.max())))
+        })
     }
 
-    /// The rates of these settings' forces on a particle of mass `m` (kg).
+    /// The rates of these settings' forces on a particle of mass `m` (kg) and drag factor `s`
+    /// ([`CrossSection`](crate::CrossSection)).
     #[must_use]
-    pub fn rates_at_mass(&self, m: f64) -> StiffnessRates {
+    pub fn rates_at(&self, m: f64, s: f64) -> StiffnessRates {
         let forces = LinearForces::compile(&self.forces);
         // Repulsion acts along a collider's normal, on top of the isotropic springs.
         let (penalty_k, penalty_d) = self
@@ -225,7 +223,7 @@ impl EffectSettings {
         }
         let rates = StiffnessRates::uniform(
             f64::from(forces.stiffness) / m,
-            (f64::from(forces.drag) + wind) / m,
+            (s * (f64::from(forces.drag) + wind) + f64::from(forces.damping)) / m,
         );
         if penalty_k > 0.0 || penalty_d > 0.0 {
             // Only the normal mode feels the penalty force's damping.

@@ -37,8 +37,8 @@ pub mod validate;
 
 pub use collide::{ColliderSettings, Material, PlaneSettings};
 pub use components::{
-    Age, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position, PreviousPosition,
-    Velocity,
+    Age, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position,
+    PreviousPosition, Velocity,
 };
 pub use effect::{
     Effect, EffectParams, EffectSettings, EffectStats, EffectTable, SolverStats, Stability,

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use std::hash::Hasher;
 
 use crate::components::{
-    Age, EffectId, Lifetime, Mass, ParticleId, Position, PreviousPosition, Velocity,
+    Age, CrossSection, EffectId, Lifetime, Mass, ParticleId, Position, PreviousPosition, Velocity,
 };
 
 /// One particle's state.
@@ -22,6 +22,8 @@ pub struct ParticleRecord {
     pub velocity: Vec3,
     /// Mass (kg).
     pub mass: f32,
+    /// Drag factor ([`CrossSection`]).
+    pub cross_section: f32,
     /// Age (s).
     pub age: f64,
     /// Lifetime (s).
@@ -37,7 +39,7 @@ pub fn particles_by_id(world: &mut World) -> Vec<ParticleRecord> {
         &EffectId,
         &Position,
         &Velocity,
-        &Mass,
+        (&Mass, &CrossSection),
         &Age,
         &Lifetime,
         &PreviousPosition,
@@ -49,7 +51,8 @@ pub fn particles_by_id(world: &mut World) -> Vec<ParticleRecord> {
             effect: e.0,
             position: x.0,
             velocity: v.0,
-            mass: m.0,
+            mass: m.0.0,
+            cross_section: m.1.0,
             age: a.0,
             lifetime: l.0,
             previous: p.0,
@@ -60,7 +63,7 @@ pub fn particles_by_id(world: &mut World) -> Vec<ParticleRecord> {
 }
 
 /// A 64-bit FNV-1a hash of every particle's exact bits (id, effect, position, velocity, mass,
-/// age, lifetime, previous position) in id order: equal hashes mean bit-identical states.
+/// cross-section, age, lifetime, previous position) in id order: equal hashes mean bit-identical states.
 pub fn state_hash(world: &mut World) -> u64 {
     let mut h = fnv::FnvHasher::default();
     for r in particles_by_id(world) {
@@ -71,6 +74,7 @@ pub fn state_hash(world: &mut World) -> u64 {
             h.write_u32(c.to_bits());
         }
         h.write_u32(r.mass.to_bits());
+        h.write_u32(r.cross_section.to_bits());
         h.write_u64(r.age.to_bits());
         h.write_u32(r.lifetime.to_bits());
     }

@@ -19,7 +19,7 @@
 
 use bevy_ecs::prelude::*;
 
-use crate::components::{EffectId, Mass};
+use crate::components::{CrossSection, EffectId, Mass};
 use crate::effect::EffectTable;
 use crate::forces::{SpringNetwork, SpringNode};
 use crate::integrate::{EffectPass, IntegrationPasses, StiffnessRates, Substeps};
@@ -39,7 +39,9 @@ fn set(world: &mut World, stages: ActiveStages) {
 /// spring networks the Gershgorin bound of springs plus per-particle terms over each node's own
 /// mass. Rates that act on one particle add; the largest over particles is kept.
 pub fn live_rates(world: &mut World) -> Vec<StiffnessRates> {
-    let coeffs: Vec<Option<(f64, f64)>> = {
+    // Per effect: stiffness K, air drag D (wind fields included; scaled by each particle's
+    // cross-section s) and spring damping C, so a particle's damping rate is (s D + C) / m.
+    let coeffs: Vec<Option<(f64, f64, f64)>> = {
         let table = world.resource::<EffectTable>();
         (0..table.id_bound())
             .map(|i| {
@@ -47,38 +49,43 @@ pub fn live_rates(world: &mut World) -> Vec<StiffnessRates> {
                     (
                         f64::from(p.forces.stiffness),
                         f64::from(p.forces.drag) + f64::from(p.fields.wind_drag()),
+                        f64::from(p.forces.damping),
                     )
                 })
             })
             .collect()
     };
     let mut out = vec![StiffnessRates::default(); coeffs.len()];
-    let mut free = world.query_filtered::<(&Mass, &EffectId), Without<SpringNode>>();
-    for (m, e) in free.iter(world) {
-        if let Some(Some((k, d))) = coeffs.get(e.index()) {
+    let mut free = world.query_filtered::<(&Mass, &CrossSection, &EffectId), Without<SpringNode>>();
+    for (m, s, e) in free.iter(world) {
+        if let Some(Some((k, d, c))) = coeffs.get(e.index()) {
             let m = f64::from(m.0);
             if m > 0.0 {
                 let r = &mut out[e.index()];
+                let d = f64::from(s.0) * d + c;
                 *r = r.max(StiffnessRates::uniform(k / m, d / m));
             }
         }
     }
     let mut q = world.query::<(&SpringNetwork, &EffectId)>();
-    let mut masses = world.query::<&Mass>();
+    let mut nodes = world.query::<(&Mass, &CrossSection)>();
     for (net, e) in q.iter(world) {
-        let Some(Some((k, d))) = coeffs.get(e.index()) else {
+        let Some(Some((k, d, c))) = coeffs.get(e.index()) else {
             continue;
         };
-        let m: Vec<f32> = net
+        let (m, s): (Vec<f32>, Vec<f32>) = net
             .nodes()
             .iter()
-            .map(|&n| masses.get(world, n).map_or(0.0, |m| m.0))
-            .collect();
-        let (omega2, damping) = net.rate_bounds(&m, *k, *d);
+            .map(|&n| nodes.get(world, n).map_or((0.0, 1.0), |(m, s)| (m.0, s.0)))
+            .unzip();
+        // The bound takes one per-particle damping for all nodes: the largest (an upper bound).
+        let s_max = s.iter().copied().fold(0.0f32, f32::max);
+        let s_min = s.iter().copied().fold(f32::INFINITY, f32::min);
+        let (omega2, damping) = net.rate_bounds(&m, *k, f64::from(s_max) * d + c);
         // Every node feels at least the per-particle damping; the springs' own may miss modes.
         let heaviest = m.iter().copied().fold(0.0f32, f32::max);
-        let damping_min = if heaviest > 0.0 {
-            *d / f64::from(heaviest)
+        let damping_min = if heaviest > 0.0 && s_min.is_finite() {
+            (f64::from(s_min) * d + c) / f64::from(heaviest)
         } else {
             0.0
         };

@@ -131,6 +131,14 @@ pub struct EmitterSettings {
     pub mass: Span,
     /// Lifetime range (s), > 0.
     pub lifetime: Span,
+    /// Drag factor range ([`CrossSection`](crate::CrossSection)), >= 0: each particle's air
+    /// drag is this times the effect's. Default `(1.0, 1.0)`.
+    #[serde(default = "unit_span")]
+    pub cross_section: Span,
+}
+
+fn unit_span() -> Span {
+    Span::constant(1.0)
 }
 
 fn default_direction() -> Vec3 {
@@ -149,6 +157,7 @@ impl Default for EmitterSettings {
             speed: Span::constant(1.0),
             mass: Span::constant(1.0),
             lifetime: Span::constant(1.0),
+            cross_section: unit_span(),
         }
     }
 }
@@ -176,11 +185,14 @@ impl EmitterSettings {
             .validate(v, "mass", |v, lo| v.positive("mass", lo));
         self.lifetime
             .validate(v, "lifetime", |v, lo| v.positive("lifetime", lo));
+        self.cross_section.validate(v, "cross_section", |v, lo| {
+            v.non_negative("cross_section", lo)
+        });
     }
 
-    /// Samples one particle's position, velocity, mass and lifetime, in that fixed order of
-    /// random draws.
-    pub fn sample_particle(&self, rng: &mut Pcg32) -> (Vec3, Vec3, f32, f32) {
+    /// Samples one particle's position, velocity, mass, lifetime and drag factor, in that fixed
+    /// order of random draws (a constant range draws nothing).
+    pub fn sample_particle(&self, rng: &mut Pcg32) -> (Vec3, Vec3, f32, f32, f32) {
         let axis = self.direction.normalize_or(Vec3::Y);
         let (offset, shape_dir) = self.shape.sample(axis, rng);
         let dir = match shape_dir {
@@ -190,7 +202,14 @@ impl EmitterSettings {
         let speed = self.speed.sample(rng);
         let mass = self.mass.sample(rng);
         let lifetime = self.lifetime.sample(rng);
-        (self.position + offset, speed * dir, mass, lifetime)
+        let cross_section = self.cross_section.sample(rng);
+        (
+            self.position + offset,
+            speed * dir,
+            mass,
+            lifetime,
+            cross_section,
+        )
     }
 }
 
@@ -355,15 +374,11 @@ pub fn emit_particles(
         state.refused += due - n;
         slot.stats.refused += due - n;
         for _ in 0..n {
-            let (x, v, m, life) = emitter.settings.sample_particle(&mut state.rng);
-            batch.push(ParticleBundle::new(
-                ids.allocate(),
-                emitter.effect,
-                x,
-                v,
-                m,
-                life,
-            ));
+            let (x, v, m, life, s) = emitter.settings.sample_particle(&mut state.rng);
+            batch.push(
+                ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)
+                    .with_cross_section(s),
+            );
         }
         state.emitted += n;
         slot.stats.spawned += n;

@@ -18,7 +18,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::components::{EffectId, Force, Position, Velocity};
+use crate::components::{CrossSection, EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
 use crate::integrate::IntegrationPasses;
@@ -113,12 +113,13 @@ impl CompiledField {
             .fold(self.constant, |u, n| u + n.sample(x))
     }
 
-    /// The force the field exerts on a particle at `x` moving at `v` (N).
+    /// The force the field exerts on a particle at `x` moving at `v` (N), with drag factor
+    /// `s` ([`CrossSection`]): wind drags as `-s D_f (v - u(x))`.
     #[must_use]
     #[inline]
-    pub fn force(&self, x: Vec3, v: Vec3) -> Vec3 {
+    pub fn force(&self, x: Vec3, v: Vec3, s: f32) -> Vec3 {
         match self.coupling {
-            FieldCoupling::Wind { drag } => drag_force(drag, v, self.velocity(x)),
+            FieldCoupling::Wind { drag } => drag_force(s * drag, v, self.velocity(x)),
         }
     }
 }
@@ -152,20 +153,20 @@ impl CompiledFields {
             .sum()
     }
 
-    /// Total force of the fields acting as wind (N).
+    /// Total force of the fields acting as wind on a particle of drag factor `s` (N).
     #[must_use]
     #[inline]
-    pub fn force(&self, x: Vec3, v: Vec3) -> Vec3 {
+    pub fn force(&self, x: Vec3, v: Vec3, s: f32) -> Vec3 {
         self.fields
             .iter()
-            .fold(Vec3::ZERO, |f, field| f + field.force(x, v))
+            .fold(Vec3::ZERO, |f, field| f + field.force(x, v, s))
     }
 }
 
-/// Advect stage, built-in part: adds each effect's wind fields' force. Reads position and
-/// velocity; writes force.
+/// Advect stage, built-in part: adds each effect's wind fields' force. Reads position,
+/// velocity and cross-section; writes force.
 pub fn apply_velocity_fields(
-    mut q: Query<(&mut Force, &Position, &Velocity, &EffectId)>,
+    mut q: Query<(&mut Force, &Position, &Velocity, &CrossSection, &EffectId)>,
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
@@ -178,24 +179,30 @@ pub fn apply_velocity_fields(
     {
         return;
     }
-    for_each_table!(q, |(mut forces, positions, velocities, effects)| {
-        let data = (&mut *forces, positions, velocities, effects);
+    for_each_table!(q, |(
+        mut forces,
+        positions,
+        velocities,
+        sections,
+        effects,
+    )| {
+        let data = (&mut *forces, positions, velocities, sections, effects);
         par_for_slices(
             par.parallel,
             data,
-            |(forces, positions, velocities, effects)| {
+            |(forces, positions, velocities, sections, effects)| {
                 let mut lookup = table.lookup();
                 let items = forces
                     .iter_mut()
                     .zip(positions)
                     .zip(velocities)
-                    .zip(effects);
-                for (((f, x), v), e) in items {
+                    .zip(sections.iter().zip(effects));
+                for (((f, x), v), (s, e)) in items {
                     if let Some(p) = lookup.params(*e)
                         && !p.fields.fields.is_empty()
                         && passes.wants_forces(e.index())
                     {
-                        f.0 += p.fields.force(x.0, v.0);
+                        f.0 += p.fields.force(x.0, v.0, s.0);
                     }
                 }
             },

@@ -47,7 +47,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::components::{EffectId, Force, Mass, Position, Velocity};
+use crate::components::{CrossSection, EffectId, Force, Mass, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::integrate::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
@@ -124,23 +124,27 @@ impl ForceSettings {
 }
 
 /// An effect's per-particle forces (gravity, drag, springs to fixed points) summed into one
-/// form, linear in `x` and `v`:
+/// form, linear in `x` and `v`, for a particle of mass `m` and drag factor `s`
+/// ([`CrossSection`](crate::CrossSection)):
 ///
-/// `F(x, v, m) = m g + D_w - D v + K_p - K x`, with `g = sum g_i`, `D = sum D_i`,
-/// `D_w = sum D_i w_i`, `K = sum K_j`, `K_p = sum K_j p_j`,
+/// `F(x, v, m, s) = m g + s (D_w - D v) - C v + K_p - K x`, with `g = sum g_i`,
+/// `D = sum D_i`, `D_w = sum D_i w_i` (air drag), `C = sum C_j` (the springs' damping),
+/// `K = sum K_j`, `K_p = sum K_j p_j`,
 ///
-/// which equals `sum m g_i - sum D_i (v - w_i) - sum K_j (x - p_j)`. Its derivatives are
-/// `dF/dx = -K I` and `dF/dv = -D I` exactly, so implicit methods solve it in closed form per
-/// particle. Time scales: `m / D` for drag, `1 / sqrt(K / m)` for the springs; the stable and
+/// which equals `sum m g_i - s sum D_i (v - w_i) - sum K_j (x - p_j) - sum C_j v`. Its
+/// derivatives are `dF/dx = -K I` and `dF/dv = -(s D + C) I` exactly, so implicit methods
+/// solve it in closed form per particle. Time scales: `m / D` for drag, `1 / sqrt(K / m)` for the springs; the stable and
 /// monotone step for each integrator is in [`crate::integrate::StepLimits`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LinearForces {
     /// Total gravitational acceleration `g` (m/s^2).
     pub gravity: Vec3,
-    /// Total drag coefficient `D` (kg/s).
+    /// Total air drag coefficient `D` (kg/s), scaled per particle by its cross-section.
     pub drag: f32,
-    /// `sum D_i w_i` (N): the drag force at rest.
+    /// `sum D_i w_i` (N): the drag force at rest (at cross-section 1).
     pub drag_wind: Vec3,
+    /// Total damping `C` of the springs to fixed points (kg/s); not scaled.
+    pub damping: f32,
     /// Total stiffness `K` of the springs to fixed points (N/m).
     pub stiffness: f32,
     /// `sum K_j p_j` (N): the spring force at the origin.
@@ -170,20 +174,30 @@ impl LinearForces {
                 } => {
                     out.stiffness += stiffness;
                     out.stiffness_anchor += stiffness * anchor;
-                    out.drag += damping;
+                    out.damping += damping;
                 }
             }
         }
         out
     }
 
-    /// The force on a particle of mass `m` (kg) at `x` (m) moving at `v` (m/s), in newtons.
+    /// The force on a particle of mass `m` (kg) and drag factor `s` at `x` (m) moving at
+    /// `v` (m/s), in newtons.
     #[must_use]
     #[inline]
-    pub fn eval(&self, x: Vec3, v: Vec3, m: f32) -> Vec3 {
-        gravity_force(self.gravity, m) + self.drag_wind + self.stiffness_anchor
-            - self.drag * v
+    pub fn eval(&self, x: Vec3, v: Vec3, m: f32, s: f32) -> Vec3 {
+        gravity_force(self.gravity, m)
+            + s * (self.drag_wind - self.drag * v)
+            + self.stiffness_anchor
+            - self.damping * v
             - self.stiffness * x
+    }
+
+    /// `s D + C` (kg/s): the velocity coefficient for drag factor `s`.
+    #[must_use]
+    #[inline]
+    pub fn drag_at(&self, s: f32) -> f32 {
+        s * self.drag + self.damping
     }
 
     /// Whether the force depends on position (there is a spring).
@@ -192,12 +206,12 @@ impl LinearForces {
         self.stiffness != 0.0
     }
 
-    /// `dF/dv = -D` (times the identity), in kg/s, of these forces alone (a wind field adds its
-    /// own `-D_f`).
+    /// `dF/dv = -(s D + C)` (times the identity), in kg/s, of these forces alone at drag
+    /// factor `s` (a wind field adds its own `-s D_f`).
     #[must_use]
     #[inline]
-    pub fn velocity_derivative(&self) -> f32 {
-        -self.drag
+    pub fn velocity_derivative(&self, s: f32) -> f32 {
+        -self.drag_at(s)
     }
 
     /// `dF/dx = -K` (times the identity), in N/m.
@@ -240,26 +254,48 @@ pub fn clear_forces(
 /// Accumulate-forces stage, built-in part: adds each effect's [`LinearForces`] (gravity, drag,
 /// springs to fixed points) and point gravity in one pass. Reads position, velocity and mass; writes force.
 pub fn accumulate_linear_forces(
-    mut q: Query<(&mut Force, &Position, &Velocity, &Mass, &EffectId)>,
+    mut q: Query<(
+        &mut Force,
+        &Position,
+        &Velocity,
+        &Mass,
+        &CrossSection,
+        &EffectId,
+    )>,
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
 ) {
     let table = &*table;
     let passes = &*passes;
-    for_each_table!(q, |(mut forces, positions, velocities, masses, effects)| {
-        let data = (&mut *forces, positions, velocities, masses, effects);
+    for_each_table!(q, |(
+        mut forces,
+        positions,
+        velocities,
+        masses,
+        sections,
+        effects,
+    )| {
+        let data = (
+            &mut *forces,
+            positions,
+            velocities,
+            masses,
+            sections,
+            effects,
+        );
         par_for_slices(
             par.parallel,
             data,
-            |(forces, positions, velocities, masses, effects)| {
+            |(forces, positions, velocities, masses, sections, effects)| {
                 let mut lookup = table.lookup();
                 let items = forces.iter_mut().zip(positions).zip(velocities);
-                for (((f, x), v), (m, e)) in items.zip(masses.iter().zip(effects)) {
+                let rest = masses.iter().zip(sections).zip(effects);
+                for (((f, x), v), ((m, s), e)) in items.zip(rest) {
                     if let Some(p) = lookup.params(*e)
                         && passes.wants_forces(e.index())
                     {
-                        f.0 += p.forces.eval(x.0, v.0, m.0);
+                        f.0 += p.forces.eval(x.0, v.0, m.0, s.0);
                         for well in &p.point_gravity {
                             f.0 += well.force(x.0, m.0);
                         }

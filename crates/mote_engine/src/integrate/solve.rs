@@ -13,7 +13,9 @@ use super::{
     LastStep, SolveScratch, compensated_add, forward_euler, staggered_symplectic_euler,
     symplectic_euler,
 };
-use crate::components::{EffectId, Force, Mass, Position, PreviousPosition, Velocity};
+use crate::components::{
+    CrossSection, EffectId, Force, Mass, Position, PreviousPosition, Velocity,
+};
 use crate::effect::{EffectParams, EffectTable};
 use crate::forces::{SpringNetwork, SpringNode};
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
@@ -71,15 +73,18 @@ fn merge_into(total: &mut Vec<Tally>, local: &[Tally]) {
 /// The per-particle stiffness `K` (N/m) and damping `D` (kg/s) an effect's built-in forces
 /// declare: `dF/dx = -K I`, `dF/dv = -D I`.
 #[inline]
-fn declared_rates(p: &EffectParams) -> (f32, f32) {
-    (p.forces.stiffness, p.forces.drag + p.fields.wind_drag())
+fn declared_rates(p: &EffectParams, s: f32) -> (f32, f32) {
+    (
+        p.forces.stiffness,
+        p.forces.drag_at(s) + s * p.fields.wind_drag(),
+    )
 }
 
 /// The magnitude of the declared force terms at `(x, v)`, the scale the Newton residual is
 /// judged against (it holds the round-off of evaluating them).
 #[inline]
-fn force_scale(p: &EffectParams, x: Vec3, v: Vec3, m: f32, f: Vec3, a: Vec3) -> f32 {
-    let (_, d) = declared_rates(p);
+fn force_scale(p: &EffectParams, x: Vec3, v: Vec3, (m, s): (f32, f32), f: Vec3, a: Vec3) -> f32 {
+    let (_, d) = declared_rates(p, s);
     let lf = &p.forces;
     // Spring and drag terms measured from their anchors and winds (the stiffness-weighted
     // anchor `sum K p / sum K`, the drag-weighted wind), so the scale does not depend on where
@@ -215,7 +220,7 @@ fn step_particle(
     x0: &mut Vec3,
     v: &mut Vec3,
     f: Vec3,
-    m: f32,
+    (m, cs): (f32, f32),
     sc: &mut SolveScratch,
     last: &mut f32,
     tally: &mut Tally,
@@ -256,7 +261,7 @@ fn step_particle(
             } else {
                 // Newton's first iterate, linearised about the start state:
                 // (m + cx K + cv D) a = F0 - K (xp - x0) - D (vp - v0).
-                let (k, d) = declared_rates(p);
+                let (k, d) = declared_rates(p, cs);
                 (f - k * (xp - *x0) - d * (vp - sc.v0)) / (m + cx * k + cv * d)
             };
             *x = xp + cx * sc.a;
@@ -273,9 +278,9 @@ fn step_particle(
             }
             sc.iteration += 1;
             let r = f - m * sc.a;
-            let scale = force_scale(p, *x, *v, m, f, sc.a);
+            let scale = force_scale(p, *x, *v, (m, cs), f, sc.a);
             let rel = if scale > 0.0 { r.length() / scale } else { 0.0 };
-            let (k, d) = declared_rates(p);
+            let (k, d) = declared_rates(p, cs);
             let da = r / (m + cx * k + cv * d);
             let converged = rel <= p.solver.tolerance;
             let resolved = resolved_update(cx, cv, da, x.length(), v.length());
@@ -314,6 +319,7 @@ pub fn integrate_particles(
             &mut Velocity,
             &Force,
             &Mass,
+            &CrossSection,
             &mut SolveScratch,
             &mut LastStep,
             &EffectId,
@@ -335,6 +341,7 @@ pub fn integrate_particles(
         mut vs,
         fs,
         ms,
+        css,
         mut scs,
         mut lasts,
         effects,
@@ -343,19 +350,21 @@ pub fn integrate_particles(
             &mut *xs,
             &mut *x0s,
             &mut *vs,
-            (fs, ms),
+            (fs, ms, css),
             (&mut *scs, &mut *lasts),
             effects,
         );
         par_for_slices(
             par.parallel,
             data,
-            |(xs, x0s, vs, (fs, ms), (scs, lasts), effects)| {
+            |(xs, x0s, vs, (fs, ms, css), (scs, lasts), effects)| {
                 let mut lookup = table.lookup();
                 let mut local: Vec<Tally> = Vec::new();
                 let items = xs.iter_mut().zip(x0s.iter_mut()).zip(vs.iter_mut());
-                let rest = fs.iter().zip(ms).zip(scs.iter_mut().zip(lasts.iter_mut()));
-                for ((((x, x0), v), ((f, m), (sc, last))), e) in items.zip(rest).zip(effects) {
+                let forces = fs.iter().zip(ms.iter().zip(css));
+                let rest = forces.zip(scs.iter_mut().zip(lasts.iter_mut()));
+                for ((((x, x0), v), ((f, (m, cs)), (sc, last))), e) in items.zip(rest).zip(effects)
+                {
                     let Some(p) = lookup.params(*e) else {
                         continue;
                     };
@@ -378,7 +387,7 @@ pub fn integrate_particles(
                         &mut x0.0,
                         &mut v.0,
                         f.0,
-                        m.0,
+                        (m.0, cs.0),
                         sc,
                         &mut last.0,
                         &mut local[i],
@@ -493,7 +502,7 @@ struct NetworkSystem<'a> {
     m: &'a [f32],
     blocks: Vec<(DMat3, DMat3)>,
     k_iso: f64,
-    d_iso: f64,
+    d_iso: &'a [f32],
 }
 
 impl<'a> NetworkSystem<'a> {
@@ -503,7 +512,7 @@ impl<'a> NetworkSystem<'a> {
         m: &'a [f32],
         x: &[Vec3],
         k_iso: f32,
-        d_iso: f32,
+        d_iso: &'a [f32],
     ) -> Self {
         let blocks = net
             .springs()
@@ -519,7 +528,7 @@ impl<'a> NetworkSystem<'a> {
             m,
             blocks,
             k_iso: k_iso.into(),
-            d_iso: d_iso.into(),
+            d_iso,
         }
     }
 
@@ -529,8 +538,12 @@ impl<'a> NetworkSystem<'a> {
 
     /// `out = S p` (stiffness, `-dF/dx`) when `stiff`, else `out = C p` (damping, `-dF/dv`).
     fn jacobian(&self, p: &[DVec3], out: &mut [DVec3], stiff: bool) {
-        let iso = if stiff { self.k_iso } else { self.d_iso };
-        for (o, p) in out.iter_mut().zip(p) {
+        for (i, (o, p)) in out.iter_mut().zip(p).enumerate() {
+            let iso = if stiff {
+                self.k_iso
+            } else {
+                f64::from(self.d_iso[i])
+            };
             *o = iso * *p;
         }
         for (s, (h, c)) in self.net.springs().iter().zip(&self.blocks) {
@@ -557,13 +570,13 @@ impl<'a> NetworkSystem<'a> {
     /// `out = (M + cx S + cv C) p`, with each spring's blocks combined once per solve
     /// ([`NetworkSystem::combined`]).
     fn apply(&self, combined: &[DMat3], cx: f64, cv: f64, p: &[DVec3], out: &mut [DVec3]) {
-        let iso = cx * self.k_iso + cv * self.d_iso;
         for (i, (o, p)) in out.iter_mut().zip(p).enumerate() {
             let m = if self.present[i] {
                 f64::from(self.m[i])
             } else {
                 1.0
             };
+            let iso = cx * self.k_iso + cv * f64::from(self.d_iso[i]);
             *o = (m + iso) * *p;
         }
         for (s, j) in self.net.springs().iter().zip(combined) {
@@ -595,7 +608,7 @@ impl<'a> NetworkSystem<'a> {
                 } else {
                     1.0
                 };
-                m + cx * self.k_iso + cv * self.d_iso
+                m + cx * self.k_iso + cv * f64::from(self.d_iso[i])
             })
             .collect();
         let tr = |m: &DMat3| (m.x_axis.x + m.y_axis.y + m.z_axis.z) / 3.0;
@@ -633,6 +646,7 @@ pub struct NetworkBuffers {
     v: Vec<Vec3>,
     f: Vec<Vec3>,
     m: Vec<f32>,
+    cs: Vec<f32>,
     sc: Vec<SolveScratch>,
     last: Vec<f32>,
     present: Vec<bool>,
@@ -647,6 +661,7 @@ type NodeQuery<'w, 's> = Query<
         &'static mut Velocity,
         &'static Force,
         &'static Mass,
+        &'static CrossSection,
         &'static mut SolveScratch,
         &'static mut LastStep,
     ),
@@ -661,16 +676,18 @@ impl NetworkBuffers {
         self.v.clear();
         self.f.clear();
         self.m.clear();
+        self.cs.clear();
         self.sc.clear();
         self.last.clear();
         self.present.clear();
         for &node in net.nodes() {
-            if let Ok((x, x0, v, f, m, sc, last)) = nodes.get(node) {
+            if let Ok((x, x0, v, f, m, cs, sc, last)) = nodes.get(node) {
                 self.x.push(x.0);
                 self.x0.push(x0.0);
                 self.v.push(v.0);
                 self.f.push(f.0);
                 self.m.push(m.0);
+                self.cs.push(cs.0);
                 self.sc.push(*sc);
                 self.last.push(last.0);
                 self.present.push(true);
@@ -680,6 +697,7 @@ impl NetworkBuffers {
                 self.v.push(Vec3::ZERO);
                 self.f.push(Vec3::ZERO);
                 self.m.push(1.0);
+                self.cs.push(1.0);
                 self.sc.push(SolveScratch::default());
                 self.last.push(0.0);
                 self.present.push(false);
@@ -693,7 +711,7 @@ impl NetworkBuffers {
             if !self.present[i] {
                 continue;
             }
-            if let Ok((mut x, mut x0, mut v, _, _, mut sc, mut last)) = nodes.get_mut(node) {
+            if let Ok((mut x, mut x0, mut v, _, _, _, mut sc, mut last)) = nodes.get_mut(node) {
                 x.0 = self.x[i];
                 x0.0 = self.x0[i];
                 v.0 = self.v[i];
@@ -752,7 +770,7 @@ pub fn integrate_spring_networks(
                             &mut b.x0[j],
                             &mut b.v[j],
                             b.f[j],
-                            b.m[j],
+                            (b.m[j], b.cs[j]),
                             &mut b.sc[j],
                             &mut b.last[j],
                             &mut local,
@@ -771,7 +789,9 @@ pub fn integrate_spring_networks(
                 continue;
             }
         };
-        let (k_iso, d_iso) = declared_rates(p);
+        let k_iso = p.forces.stiffness;
+        let d_iso: Vec<f32> = b.cs.iter().map(|&s| declared_rates(p, s).1).collect();
+        let d_iso = &d_iso[..];
         let n = b.x.len();
         // Solve A y = rhs over the network, linearised at the current positions.
         // `tolerance`: the relative CG residual to reach.
@@ -851,7 +871,7 @@ pub fn integrate_spring_networks(
                 // round-off floor of evaluating them: a spring's force carries the error of
                 // its ends' coordinates times its axial stiffness.
                 let mut scale: Vec<f32> = (0..n)
-                    .map(|j| force_scale(p, b.x[j], b.v[j], b.m[j], b.f[j], b.sc[j].a))
+                    .map(|j| force_scale(p, b.x[j], b.v[j], (b.m[j], b.cs[j]), b.f[j], b.sc[j].a))
                     .collect();
                 let mut floor: Vec<f32> = scale.iter().map(|s| f32::EPSILON * s).collect();
                 for s in net.springs() {
