@@ -55,7 +55,7 @@ enum Command {
         #[arg(long, default_value_t = 10)]
         steps: usize,
         /// Only this scene (`fountain`, `fountain_noiseless`, `drag_<method>` such as
-        /// `drag_backward_euler`). Default: every scene.
+        /// `drag_backward_euler`, `drag_compensated`). Default: every scene.
         #[arg(long)]
         scenario: Option<String>,
         /// Instead, time one step of an N x N spring grid (K/m ~ 1e6 1/s^2, dt = 1/60 s) with
