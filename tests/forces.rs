@@ -88,6 +88,7 @@ fn constant_wind_field_adds_its_drag() {
         fields: vec![FieldSettings {
             velocity: vec![FieldTerm::Constant(u)],
             acts: FieldCoupling::Wind { drag: df },
+            ..Default::default()
         }],
         ..EffectSettings::default()
     };
@@ -119,6 +120,7 @@ fn perlin_wind_field_matches_its_sampled_velocity() {
             FieldTerm::Perlin(perlin),
         ],
         acts: FieldCoupling::Wind { drag: 0.2 },
+        ..Default::default()
     };
     let settings = EffectSettings {
         fields: vec![field.clone()],
@@ -137,7 +139,7 @@ fn perlin_wind_field_matches_its_sampled_velocity() {
         assert!(n.abs().max_element() <= 2.0 + 1e-5, "noise {n}");
         spread += n.length();
         let u = Vec3::new(1.0, 0.0, 0.0) + n;
-        assert_eq!(compiled.velocity(*x), u);
+        assert_eq!(compiled.velocity(*x, 0.0), u);
         let got = sim.world().get::<Force>(*e).unwrap().0;
         close(got, -0.2 * (*v - u), 0.2 * (*v - u).length());
     }

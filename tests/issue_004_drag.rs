@@ -116,6 +116,7 @@ fn wind_fields_drag_by_cross_section_and_spring_damping_does_not() {
             fields: vec![FieldSettings {
                 velocity: vec![FieldTerm::Constant(u)],
                 acts: FieldCoupling::Wind { drag: 0.5 },
+                ..Default::default()
             }],
             ..Default::default()
         },

@@ -250,7 +250,8 @@ fn fused_step(
         let force = |x: Vec3, v: Vec3| {
             let mut f = params.forces.eval(x, v, m, 1.0);
             if !params.fields.fields.is_empty() {
-                f += params.fields.force(x, v, 1.0);
+                // The bench fields do not vary in time: sampled at t = 0.
+                f += params.fields.force(x, v, 1.0, 0.0);
             }
             f
         };

@@ -216,6 +216,7 @@ impl EffectSettings {
             .iter()
             .map(|f| match f.acts {
                 crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
+                crate::fields::FieldCoupling::Kinematic { .. } => 0.0,
             })
             .sum();
         if !(m.is_finite() && m > 0.0) {

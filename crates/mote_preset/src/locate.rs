@@ -213,6 +213,7 @@ fn group(toks: &[Tok], i: usize) -> Option<(usize, Option<&str>)> {
     }
 }
 
+#[derive(Clone, Copy)]
 enum Segment<'a> {
     Field(&'a str),
     Index(usize),
@@ -250,20 +251,36 @@ pub fn locate(src: &str, path: &str) -> Option<LineCol> {
     }
     toks.get(i)?;
     for seg in segments(path) {
-        let Some((open, name)) = group(&toks, i) else {
-            break;
-        };
-        let found = match seg {
-            Segment::Field(field) => {
-                let list = items(&toks, open);
-                match list.iter().find(|(n, _)| *n == Some(field)) {
+        // A wrapper around one value (`Some(..)`, an enum variant holding a struct) that does
+        // not name the segment is looked through.
+        let found = loop {
+            let Some((open, name)) = group(&toks, i) else {
+                break None;
+            };
+            let list = items(&toks, open);
+            let found = match seg {
+                Segment::Field(field) => match list.iter().find(|(n, _)| *n == Some(field)) {
                     Some(&(_, v)) => Some(v),
-                    // `Gravity((0, -9.81, 0))`: the path names the variant's content.
-                    None if name == Some(field) => list.first().map(|&(_, v)| v),
+                    // The path names a variant's content: `Gravity((0, -9.81, 0))` holds it
+                    // as its first item; `Rotation(omega: ..)` (an unwrapped newtype) is it.
+                    None if name == Some(field) => match list.first() {
+                        Some(&(Some(_), _)) => Some(i),
+                        Some(&(None, v)) => Some(v),
+                        None => None,
+                    },
                     None => None,
+                },
+                Segment::Index(k) => list.get(k).map(|&(_, v)| v),
+            };
+            match (found, list.as_slice()) {
+                (Some(v), _) => break Some(v),
+                (None, [(None, v)])
+                    if matches!(seg, Segment::Field(_)) && group(&toks, *v).is_some() =>
+                {
+                    i = *v;
                 }
+                _ => break None,
             }
-            Segment::Index(k) => items(&toks, open).get(k).map(|&(_, v)| v),
         };
         match found {
             Some(v) => i = v,
@@ -296,6 +313,11 @@ mod tests {
         assert_eq!(
             locate(SRC, "forces[0].Gravity"),
             Some(LineCol { line: 11, col: 22 })
+        );
+        // An unwrapped newtype variant's fields are the variant's own.
+        assert_eq!(
+            locate(SRC, "forces[1].Drag.coefficient"),
+            Some(LineCol { line: 11, col: 60 })
         );
     }
 

@@ -1,17 +1,34 @@
-//! Advect stage: velocity fields `u(x)` and how they act on particles.
+//! Advect stage: velocity fields `u(x, t)` and how they act on particles.
 //!
-//! A field is a sum of terms (superposition: divergence and curl add too):
+//! A field ([`FieldSettings`]) is a sum of terms (superposition: divergence and curl add too),
+//! times a [`Strength`] `s(t)`, restricted to an optional [`Region`]:
 //! - [`FieldTerm::Constant`]: `u(x) = c`;
+//! - [`FieldTerm::Expansion`]: `u = k f(r) (x - x0)` ([`ExpansionSettings`]);
+//! - [`FieldTerm::Rotation`]: `u = f(r) omega x (x - x0)` ([`RotationSettings`]);
 //! - [`FieldTerm::Perlin`]: Perlin vector noise ([`PerlinSettings`]).
 //!
-//! How it acts ([`FieldCoupling`]):
+//! `f` is a [`Falloff`] of the distance `r = |x - x0|` (none, linear, smooth with compact
+//! support, inverse power); [`analytic`] has the formulas and their divergences and curls.
+//!
+//! How a field acts ([`FieldCoupling`], chosen per field):
 //! - [`FieldCoupling::Wind`]: the field is air the particle is dragged by, the force
-//!   `F = -D_f (v - u(x))` (N) with the field's own coefficient `D_f` (kg/s). Stable for
-//!   explicit methods while `dt (D + D_f) / m < 2` (monotone for `<= 1`), `D` the effect's own
-//!   drag.
+//!   `F = -s D_f (v - u(x, t))` (N) with the field's own coefficient `D_f` (kg/s) and the
+//!   particle's [`CrossSection`] `s`. Stable for explicit methods while
+//!   `dt (D + D_f) s / m < 2` (monotone for `<= 1`), `D` the effect's own drag. Outside its
+//!   region a wind field exerts no force (the effect's own `Drag` is the still air).
+//! - [`FieldCoupling::Kinematic`]: the particle moves with the field (smoke, dust, tracers):
+//!   once per (sub)step, before the integrator, its velocity is set to the flow's average
+//!   velocity over the step, `v = (Phi_dt(x) - x) / dt`, with `Phi_dt` the flow map of the sum
+//!   of the effect's kinematic fields from `t` to `t + dt` by an [`AdvectionScheme`] (Euler,
+//!   midpoint or RK4). With no forces, every integrator then moves the particle exactly to
+//!   `Phi_dt(x)`; forces of the step act on top (their effect on velocity lasts one step, as
+//!   a tracer's should). Outside its region a kinematic field moves nothing.
 
+pub mod analytic;
+pub mod baked;
 mod perlin;
 
+pub use analytic::{ExpansionSettings, Falloff, Region, RotationSettings, Strength};
 pub use perlin::{MAX_OCTAVES, PerlinSettings, PerlinVector};
 
 use bevy_ecs::prelude::*;
@@ -21,8 +38,9 @@ use serde::{Deserialize, Serialize};
 use crate::components::{CrossSection, EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
-use crate::integrate::IntegrationPasses;
+use crate::integrate::{IntegrationPasses, PassStatus};
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
+use crate::simulation::SimClock;
 use crate::validate::Validator;
 
 /// One term of a velocity field.
@@ -31,18 +49,43 @@ use crate::validate::Validator;
 pub enum FieldTerm {
     /// `u(x) = c` (m/s).
     Constant(Vec3),
+    /// Expansion or contraction `k f(r) (x - x0)`.
+    Expansion(ExpansionSettings),
+    /// Rotation `f(r) omega x (x - x0)`.
+    Rotation(RotationSettings),
     /// Perlin vector noise.
     Perlin(PerlinSettings),
+}
+
+/// How a kinematic field's flow map `Phi_dt(x)` (the solution of `x' = u(x, t)` over one
+/// step) is computed. On a rigid rotation at `z = omega dt` per step the radius changes per
+/// step by exactly `sqrt(1 + z^2)` (Euler), `sqrt(1 + z^4/4)` (midpoint) and
+/// `sqrt(1 - z^6/72 + z^8/576)` (RK4).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum AdvectionScheme {
+    /// `x + dt u(x, t)`: first order, one field sample.
+    Euler,
+    /// `x + dt u(x + dt/2 u(x, t), t + dt/2)`: second order, two samples.
+    #[default]
+    Midpoint,
+    /// Classical Runge-Kutta: fourth order, four samples.
+    Rk4,
 }
 
 /// How a field acts on the particles it covers.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum FieldCoupling {
-    /// Drag toward the field's velocity: `F = -drag (v - u(x))`.
+    /// Drag toward the field's velocity: `F = -s drag (v - u(x, t))`.
     Wind {
         /// Coupling coefficient `D_f` (kg/s), >= 0.
         drag: f32,
+    },
+    /// The particle moves with the field: `v = (Phi_dt(x) - x) / dt` each (sub)step.
+    Kinematic {
+        /// How the flow map is integrated. Default `Midpoint`.
+        #[serde(default)]
+        scheme: AdvectionScheme,
     },
 }
 
@@ -52,7 +95,8 @@ impl Default for FieldCoupling {
     }
 }
 
-/// A velocity field: the sum of its terms, and how it acts.
+/// A velocity field: the sum of its terms times its strength, within its region, and how it
+/// acts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldSettings {
@@ -61,20 +105,33 @@ pub struct FieldSettings {
     /// How the field acts. Default `Wind(drag: 1.0)`.
     #[serde(default)]
     pub acts: FieldCoupling,
+    /// Where the field acts. Default everywhere.
+    #[serde(default)]
+    pub region: Option<Region>,
+    /// Strength over time, multiplying the velocity. Default `Constant(1.0)`.
+    #[serde(default)]
+    pub strength: Strength,
 }
 
 impl FieldSettings {
-    /// Checks the terms and the coupling.
+    /// Checks the terms, the coupling, the region and the strength.
     pub fn validate(&self, v: &mut Validator) {
         v.each("velocity", &self.velocity, |v, term| match term {
             FieldTerm::Constant(c) => {
                 v.finite_vec3("Constant", *c);
             }
+            FieldTerm::Expansion(e) => v.field("Expansion", |v| e.validate(v)),
+            FieldTerm::Rotation(r) => v.field("Rotation", |v| r.validate(v)),
             FieldTerm::Perlin(p) => p.validate(v),
         });
         v.field("acts", |v| match self.acts {
             FieldCoupling::Wind { drag } => v.non_negative("drag", drag.into()),
+            FieldCoupling::Kinematic { .. } => {}
         });
+        if let Some(region) = &self.region {
+            v.field("region", |v| region.validate(v));
+        }
+        v.field("strength", |v| self.strength.validate(v));
     }
 }
 
@@ -82,8 +139,11 @@ impl FieldSettings {
 #[derive(Clone, Debug)]
 pub struct CompiledField {
     constant: Vec3,
+    shaped: Vec<FieldTerm>,
     noise: Vec<PerlinVector>,
     coupling: FieldCoupling,
+    region: Option<Region>,
+    strength: Strength,
 }
 
 impl CompiledField {
@@ -92,34 +152,72 @@ impl CompiledField {
     pub fn compile(s: &FieldSettings) -> Self {
         let mut out = Self {
             constant: Vec3::ZERO,
+            shaped: Vec::new(),
             noise: Vec::new(),
             coupling: s.acts,
+            region: s.region,
+            strength: s.strength.clone(),
         };
         for term in &s.velocity {
             match term {
                 FieldTerm::Constant(c) => out.constant += *c,
+                FieldTerm::Expansion(_) | FieldTerm::Rotation(_) => out.shaped.push(*term),
                 FieldTerm::Perlin(p) => out.noise.push(PerlinVector::new(p)),
             }
         }
         out
     }
 
-    /// The field's velocity `u(x)` (m/s).
+    /// How the field acts.
     #[must_use]
-    #[inline]
-    pub fn velocity(&self, x: Vec3) -> Vec3 {
-        self.noise
-            .iter()
-            .fold(self.constant, |u, n| u + n.sample(x))
+    pub fn coupling(&self) -> FieldCoupling {
+        self.coupling
     }
 
-    /// The force the field exerts on a particle at `x` moving at `v` (N), with drag factor
-    /// `s` ([`CrossSection`]): wind drags as `-s D_f (v - u(x))`.
+    /// Whether `x` is inside the field's region (everywhere without one).
     #[must_use]
     #[inline]
-    pub fn force(&self, x: Vec3, v: Vec3, s: f32) -> Vec3 {
+    pub fn covers(&self, x: Vec3) -> bool {
+        self.region.is_none_or(|r| r.contains(x))
+    }
+
+    /// The sum of the field's terms at `x` (m/s), before strength and region.
+    #[must_use]
+    #[inline]
+    pub fn terms(&self, x: Vec3) -> Vec3 {
+        let mut u = self.constant;
+        for term in &self.shaped {
+            u += match term {
+                FieldTerm::Expansion(e) => e.velocity(x),
+                FieldTerm::Rotation(r) => r.velocity(x),
+                _ => Vec3::ZERO,
+            };
+        }
+        self.noise.iter().fold(u, |u, n| u + n.sample(x))
+    }
+
+    /// The field's velocity `u(x, t) = s(t) sum terms(x)` inside its region, 0 outside (m/s).
+    #[must_use]
+    #[inline]
+    pub fn velocity(&self, x: Vec3, t: f64) -> Vec3 {
+        if self.covers(x) {
+            self.strength.at(t) * self.terms(x)
+        } else {
+            Vec3::ZERO
+        }
+    }
+
+    /// The force the field exerts on a particle at `x` moving at `v` at time `t` (N), with
+    /// drag factor `s` ([`CrossSection`]): wind drags as `-s D_f (v - u(x, t))` inside its
+    /// region; kinematic fields exert none.
+    #[must_use]
+    #[inline]
+    pub fn force(&self, x: Vec3, v: Vec3, s: f32, t: f64) -> Vec3 {
         match self.coupling {
-            FieldCoupling::Wind { drag } => drag_force(s * drag, v, self.velocity(x)),
+            FieldCoupling::Wind { drag } if self.covers(x) => {
+                drag_force(s * drag, v, self.velocity(x, t))
+            }
+            FieldCoupling::Wind { .. } | FieldCoupling::Kinematic { .. } => Vec3::ZERO,
         }
     }
 }
@@ -129,19 +227,35 @@ impl CompiledField {
 pub struct CompiledFields {
     /// Fields in preset order.
     pub fields: Vec<CompiledField>,
+    /// How the kinematic fields' flow is integrated (the finest scheme any of them asks for),
+    /// if there are any.
+    pub kinematic: Option<AdvectionScheme>,
 }
 
 impl CompiledFields {
     /// Builds every field.
     #[must_use]
     pub fn compile(fields: &[FieldSettings]) -> Self {
+        let compiled: Vec<CompiledField> = fields.iter().map(CompiledField::compile).collect();
+        let kinematic = compiled
+            .iter()
+            .filter_map(|f| match f.coupling {
+                FieldCoupling::Kinematic { scheme } => Some(scheme),
+                FieldCoupling::Wind { .. } => None,
+            })
+            .max_by_key(|s| match s {
+                AdvectionScheme::Euler => 0,
+                AdvectionScheme::Midpoint => 1,
+                AdvectionScheme::Rk4 => 2,
+            });
         Self {
-            fields: fields.iter().map(CompiledField::compile).collect(),
+            fields: compiled,
+            kinematic,
         }
     }
 
     /// Total coupling coefficient `sum D_f` of the wind fields (kg/s): their force's velocity
-    /// derivative is `-sum D_f I` (their position derivative, `D_f du/dx`, is not declared).
+    /// derivative is `-s sum D_f I` (their position derivative, `D_f du/dx`, is not declared).
     #[must_use]
     #[inline]
     pub fn wind_drag(&self) -> f32 {
@@ -149,26 +263,77 @@ impl CompiledFields {
             .iter()
             .map(|f| match f.coupling {
                 FieldCoupling::Wind { drag } => drag,
+                FieldCoupling::Kinematic { .. } => 0.0,
             })
             .sum()
     }
 
-    /// Total force of the fields acting as wind on a particle of drag factor `s` (N).
+    /// Whether any field acts as wind.
     #[must_use]
-    #[inline]
-    pub fn force(&self, x: Vec3, v: Vec3, s: f32) -> Vec3 {
+    pub fn has_wind(&self) -> bool {
         self.fields
             .iter()
-            .fold(Vec3::ZERO, |f, field| f + field.force(x, v, s))
+            .any(|f| matches!(f.coupling, FieldCoupling::Wind { .. }))
+    }
+
+    /// Total force of the fields acting as wind on a particle of drag factor `s` at time `t`
+    /// (N).
+    #[must_use]
+    #[inline]
+    pub fn force(&self, x: Vec3, v: Vec3, s: f32, t: f64) -> Vec3 {
+        self.fields
+            .iter()
+            .fold(Vec3::ZERO, |f, field| f + field.force(x, v, s, t))
+    }
+
+    /// The flow velocity of the kinematic fields at `x` and time `t` (m/s).
+    #[must_use]
+    #[inline]
+    pub fn flow(&self, x: Vec3, t: f64) -> Vec3 {
+        self.fields
+            .iter()
+            .filter(|f| matches!(f.coupling, FieldCoupling::Kinematic { .. }))
+            .fold(Vec3::ZERO, |u, f| u + f.velocity(x, t))
+    }
+
+    /// The flow map `Phi_dt(x)` of the kinematic fields from `t` over `dt` by `scheme` (m).
+    #[must_use]
+    #[inline]
+    pub fn flow_map(&self, scheme: AdvectionScheme, x: Vec3, t: f64, dt: f32) -> Vec3 {
+        let h = f64::from(dt);
+        match scheme {
+            AdvectionScheme::Euler => x + dt * self.flow(x, t),
+            AdvectionScheme::Midpoint => {
+                let k1 = self.flow(x, t);
+                x + dt * self.flow(x + 0.5 * dt * k1, t + 0.5 * h)
+            }
+            AdvectionScheme::Rk4 => {
+                let k1 = self.flow(x, t);
+                let k2 = self.flow(x + 0.5 * dt * k1, t + 0.5 * h);
+                let k3 = self.flow(x + 0.5 * dt * k2, t + 0.5 * h);
+                let k4 = self.flow(x + dt * k3, t + h);
+                x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            }
+        }
     }
 }
 
-/// Advect stage, built-in part: adds each effect's wind fields' force. Reads position,
-/// velocity and cross-section; writes force.
+/// Advect stage, built-in part: adds each effect's wind fields' force (every force pass) and,
+/// on the first pass of each (sub)step, sets the velocity of particles of effects with
+/// kinematic fields to the flow's average velocity over the step. Reads position,
+/// cross-section and the clock; writes force and velocity.
+#[allow(clippy::type_complexity)]
 pub fn apply_velocity_fields(
-    mut q: Query<(&mut Force, &Position, &Velocity, &CrossSection, &EffectId)>,
+    mut q: Query<(
+        &mut Force,
+        &Position,
+        &mut Velocity,
+        &CrossSection,
+        &EffectId,
+    )>,
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
+    clock: Res<SimClock>,
     par: Res<Parallelism>,
 ) {
     let table = &*table;
@@ -179,14 +344,15 @@ pub fn apply_velocity_fields(
     {
         return;
     }
+    let (time, substep) = (clock.time, f64::from(passes.substep));
     for_each_table!(q, |(
         mut forces,
         positions,
-        velocities,
+        mut velocities,
         sections,
         effects,
     )| {
-        let data = (&mut *forces, positions, velocities, sections, effects);
+        let data = (&mut *forces, positions, &mut *velocities, sections, effects);
         par_for_slices(
             par.parallel,
             data,
@@ -195,14 +361,25 @@ pub fn apply_velocity_fields(
                 let items = forces
                     .iter_mut()
                     .zip(positions)
-                    .zip(velocities)
+                    .zip(velocities.iter_mut())
                     .zip(sections.iter().zip(effects));
                 for (((f, x), v), (s, e)) in items {
-                    if let Some(p) = lookup.params(*e)
-                        && !p.fields.fields.is_empty()
-                        && passes.wants_forces(e.index())
+                    let Some(p) = lookup.params(*e) else { continue };
+                    if p.fields.fields.is_empty() || !passes.wants_forces(e.index()) {
+                        continue;
+                    }
+                    let Some(ep) = passes.effect(e.index()) else {
+                        continue;
+                    };
+                    let t = time + substep * f64::from(ep.dt);
+                    if let Some(scheme) = p.fields.kinematic
+                        && ep.status == PassStatus::Start
+                        && ep.dt > 0.0
                     {
-                        f.0 += p.fields.force(x.0, v.0, s.0);
+                        v.0 = (p.fields.flow_map(scheme, x.0, t, ep.dt) - x.0) / ep.dt;
+                    }
+                    if p.fields.has_wind() {
+                        f.0 += p.fields.force(x.0, v.0, s.0, t);
                     }
                 }
             },
