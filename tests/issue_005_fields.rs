@@ -11,7 +11,8 @@ mod common;
 
 use bevy_ecs::prelude::*;
 use mote::fields::{
-    AdvectionScheme, CompiledField, ExpansionSettings, Falloff, Region, RotationSettings, Strength,
+    AdvectionScheme, BakeSettings, CompiledField, ExpansionSettings, Falloff, PerlinSettings,
+    Region, RotationSettings, Sampling, Strength,
 };
 use mote::prelude::*;
 use mote::preset::parse_preset;
@@ -153,6 +154,7 @@ fn a_wind_field_follows_its_strength_in_time_and_stops_at_its_region() {
                     max: Vec3::splat(1.0),
                 }),
                 strength: Strength::Keys(vec![(0.0, 0.0), (1.0, 1.0)]),
+                ..Default::default()
             }],
             ..Default::default()
         },
@@ -227,4 +229,65 @@ fn presets_spell_the_simple_fields_and_bad_values_name_their_paths() {
     }
     let bad = VORTEX.replace("Kinematic(scheme: Rk4)", "Kinematic(scheme: Rk5)");
     assert!(parse_preset(&bad, "vortex.ron").is_err());
+}
+
+#[test]
+fn a_baked_field_matches_the_direct_one_and_its_error_falls_with_h_squared() {
+    let terms = vec![
+        rotation(0.7),
+        FieldTerm::Perlin(PerlinSettings {
+            amplitude: 1.0,
+            frequency: 0.5,
+            octaves: 1,
+            lacunarity: 2.0,
+            gain: 0.5,
+            seed: 3,
+        }),
+    ];
+    let direct = CompiledField::compile(&FieldSettings {
+        velocity: terms.clone(),
+        ..Default::default()
+    });
+    let baked = |resolution| {
+        CompiledField::compile(&FieldSettings {
+            velocity: terms.clone(),
+            sampling: Sampling::Baked(BakeSettings {
+                min: Vec3::splat(-4.0),
+                max: Vec3::splat(4.0),
+                resolution,
+                refresh: None,
+            }),
+            ..Default::default()
+        })
+    };
+    let mut rng = <rand_pcg::Pcg32 as rand::SeedableRng>::seed_from_u64(8);
+    let points: Vec<Vec3> = (0..4000)
+        .map(|_| {
+            let mut r = || rand::RngExt::random_range(&mut rng, -3.9f32..3.9);
+            Vec3::new(r(), r(), r())
+        })
+        .collect();
+    let rms = |f: &CompiledField| {
+        let sum: f64 = points
+            .iter()
+            .map(|&x| f64::from((f.velocity(x, 0.0) - direct.velocity(x, 0.0)).length_squared()))
+            .sum();
+        (sum / points.len() as f64).sqrt()
+    };
+    let errors: Vec<f64> = [16, 32, 64].into_iter().map(|n| rms(&baked(n))).collect();
+    // Trilinear interpolation of a smooth field: error O(h^2), so halving h divides it by 4
+    // (Perlin's quintic fade is C2, so the asymptotic rate holds once h is below the feature
+    // size 1/frequency = 2 m; 8/16 = 0.5 m already is). The rotation alone is linear and
+    // baked exactly.
+    for pair in errors.windows(2) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!(
+            (1.7..=2.3).contains(&order),
+            "errors {errors:?}: order {order}"
+        );
+    }
+    assert!(errors[2] < 0.01, "{errors:?}");
+    // Outside the bounds the field is evaluated exactly.
+    let far = Vec3::new(10.0, -7.0, 5.0);
+    assert_eq!(baked(16).velocity(far, 0.0), direct.velocity(far, 0.0));
 }

@@ -633,6 +633,14 @@ impl EffectTable {
             .filter_map(|(i, s)| s.as_ref().map(|s| (EffectId(i as u32), s)))
     }
 
+    /// Live effects, in id order, mutably.
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = (EffectId, &mut EffectSlot)> {
+        self.slots
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(i, s)| s.as_mut().map(|s| (EffectId(i as u32), s)))
+    }
+
     /// Final counters of effects whose entity was despawned.
     #[must_use]
     pub fn retired(&self) -> &[(EffectId, EffectStats)] {

@@ -141,10 +141,12 @@ pub fn configure_stages(schedule: &mut Schedule) {
 pub fn add_mote_systems(schedule: &mut Schedule) {
     configure_stages(schedule);
 
-    // Emit: settings into tables, emitters in step with their effect, then spawn.
+    // Emit: settings into tables (baked fields refreshed), emitters in step with their
+    // effect, then spawn.
     schedule.add_systems(
         (
             crate::effect::sync_effect_table,
+            fields::refresh_baked_fields,
             integrate::convert_staggered_velocities,
             forces::structures::spawn_structures,
             forces::structures::move_pins,
@@ -172,7 +174,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             .in_set(MoteSystems::AccumulateForces),
     );
 
-    // Advect: velocity fields acting as wind.
+    // Advect: velocity fields acting as wind, and kinematic advection.
     schedule.add_systems(fields::apply_velocity_fields.in_set(MoteSystems::Advect));
 
     // Integrate: one pass of each effect's integrator for free particles, then for spring

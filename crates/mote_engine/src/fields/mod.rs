@@ -29,6 +29,7 @@ pub mod baked;
 mod perlin;
 
 pub use analytic::{ExpansionSettings, Falloff, Region, RotationSettings, Strength};
+pub use baked::{BakeSettings, BakedGrid};
 pub use perlin::{MAX_OCTAVES, PerlinSettings, PerlinVector};
 
 use bevy_ecs::prelude::*;
@@ -95,6 +96,20 @@ impl Default for FieldCoupling {
     }
 }
 
+/// How a field's terms are evaluated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Sampling {
+    /// Exactly, term by term, at every sample.
+    #[default]
+    Direct,
+    /// From a grid the terms are baked onto ([`baked::BakedGrid`], trilinear), inside its
+    /// bounds; exactly outside them. The grid is baked when the effect loads and, for terms
+    /// that change over time, again every `refresh` seconds. Interpolation error
+    /// `h^2/8 sum |d^2u/dx_i^2|` (`h` the cell size); trilinear sampling does not keep a
+    /// divergence-free field exactly divergence-free at the cell scale.
+    Baked(baked::BakeSettings),
+}
+
 /// A velocity field: the sum of its terms times its strength, within its region, and how it
 /// acts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -111,6 +126,9 @@ pub struct FieldSettings {
     /// Strength over time, multiplying the velocity. Default `Constant(1.0)`.
     #[serde(default)]
     pub strength: Strength,
+    /// Direct evaluation or a baked grid. Default `Direct`.
+    #[serde(default)]
+    pub sampling: Sampling,
 }
 
 impl FieldSettings {
@@ -132,6 +150,9 @@ impl FieldSettings {
             v.field("region", |v| region.validate(v));
         }
         v.field("strength", |v| self.strength.validate(v));
+        if let Sampling::Baked(b) = &self.sampling {
+            v.field("sampling", |v| v.field("Baked", |v| b.validate(v)));
+        }
     }
 }
 
@@ -144,6 +165,9 @@ pub struct CompiledField {
     coupling: FieldCoupling,
     region: Option<Region>,
     strength: Strength,
+    baked: Option<baked::BakedGrid>,
+    /// Simulated time of the last bake (s).
+    baked_at: f64,
 }
 
 impl CompiledField {
@@ -157,6 +181,8 @@ impl CompiledField {
             coupling: s.acts,
             region: s.region,
             strength: s.strength.clone(),
+            baked: None,
+            baked_at: 0.0,
         };
         for term in &s.velocity {
             match term {
@@ -165,7 +191,43 @@ impl CompiledField {
                 FieldTerm::Perlin(p) => out.noise.push(PerlinVector::new(p)),
             }
         }
+        if let Sampling::Baked(b) = &s.sampling {
+            let direct = out.clone();
+            out.baked = Some(baked::BakedGrid::bake(b, |x| direct.direct_terms(x, 0.0)));
+        }
         out
+    }
+
+    /// Re-bakes a baked field whose terms change over time once `refresh` seconds have passed
+    /// since its last bake; returns whether it did.
+    pub fn refresh(&mut self, t: f64) -> bool {
+        let Some(grid) = &self.baked else {
+            return false;
+        };
+        let Some(every) = grid.settings().refresh else {
+            return false;
+        };
+        if !self.terms_vary() || t - self.baked_at < every - crate::emit::TIME_SLACK {
+            return false;
+        }
+        let mut grid = self.baked.take().expect("checked above");
+        let direct = self.clone();
+        grid.rebake(|x| direct.direct_terms(x, t));
+        self.baked = Some(grid);
+        self.baked_at = t;
+        true
+    }
+
+    /// Whether the terms themselves (not the strength) change over time.
+    #[must_use]
+    pub fn terms_vary(&self) -> bool {
+        false
+    }
+
+    /// The baked grid, if the field is baked.
+    #[must_use]
+    pub fn baked(&self) -> Option<&baked::BakedGrid> {
+        self.baked.as_ref()
     }
 
     /// How the field acts.
@@ -181,10 +243,21 @@ impl CompiledField {
         self.region.is_none_or(|r| r.contains(x))
     }
 
-    /// The sum of the field's terms at `x` (m/s), before strength and region.
+    /// The sum of the field's terms at `x` and time `t` (m/s), before strength and region:
+    /// from the baked grid inside its bounds, else exactly.
     #[must_use]
     #[inline]
-    pub fn terms(&self, x: Vec3) -> Vec3 {
+    pub fn terms(&self, x: Vec3, t: f64) -> Vec3 {
+        match &self.baked {
+            Some(grid) if grid.contains(x) => grid.sample(x),
+            _ => self.direct_terms(x, t),
+        }
+    }
+
+    /// The sum of the field's terms at `x` (m/s), evaluated exactly.
+    #[must_use]
+    #[inline]
+    pub fn direct_terms(&self, x: Vec3, _t: f64) -> Vec3 {
         let mut u = self.constant;
         for term in &self.shaped {
             u += match term {
@@ -201,7 +274,7 @@ impl CompiledField {
     #[inline]
     pub fn velocity(&self, x: Vec3, t: f64) -> Vec3 {
         if self.covers(x) {
-            self.strength.at(t) * self.terms(x)
+            self.strength.at(t) * self.terms(x, t)
         } else {
             Vec3::ZERO
         }
@@ -251,6 +324,13 @@ impl CompiledFields {
         Self {
             fields: compiled,
             kinematic,
+        }
+    }
+
+    /// Re-bakes the baked fields that are due at time `t` (s).
+    pub fn refresh(&mut self, t: f64) {
+        for f in &mut self.fields {
+            f.refresh(t);
         }
     }
 
@@ -385,4 +465,13 @@ pub fn apply_velocity_fields(
             },
         );
     });
+}
+
+/// Emit stage: re-bakes the baked fields of each effect that are due at the step's start
+/// ([`Sampling::Baked`]'s `refresh`). Reads the clock; writes the effect table's fields.
+pub fn refresh_baked_fields(mut table: ResMut<EffectTable>, clock: Res<SimClock>) {
+    let t = clock.time;
+    for (_, slot) in table.iter_mut() {
+        slot.params.fields.refresh(t);
+    }
 }
