@@ -553,7 +553,7 @@ impl EffectParams {
                     _ => None,
                 })
                 .collect(),
-            fields: CompiledFields::compile(&settings.fields),
+            fields: CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders),
             colliders: CompiledColliders::compile(&settings.colliders),
         }
     }

@@ -5,7 +5,13 @@
 //! - [`FieldTerm::Constant`]: `u(x) = c`;
 //! - [`FieldTerm::Expansion`]: `u = k f(r) (x - x0)` ([`ExpansionSettings`]);
 //! - [`FieldTerm::Rotation`]: `u = f(r) omega x (x - x0)` ([`RotationSettings`]);
-//! - [`FieldTerm::Perlin`]: Perlin vector noise ([`PerlinSettings`]).
+//! - [`FieldTerm::Perlin`]: Perlin vector noise ([`PerlinSettings`]);
+//! - [`FieldTerm::Fourier`]: band-limited Fourier noise, exactly periodic, optionally
+//!   divergence-free ([`fourier::FourierSettings`]);
+//! - [`FieldTerm::CurlNoise`]: curl noise, the curl of a Perlin vector potential
+//!   (divergence-free: no sinks where particles pile up), bent around [`curl::Ramp`]s so the
+//!   flow does not enter solids ([`curl::CurlNoiseSettings`]; the Perlin with an analytic
+//!   gradient it needs is [`gradient::GradientPerlin`]).
 //!
 //! `f` is a [`Falloff`] of the distance `r = |x - x0|` (none, linear, smooth with compact
 //! support, inverse power); [`analytic`] has the formulas and their divergences and curls.
@@ -26,6 +32,9 @@
 
 pub mod analytic;
 pub mod baked;
+pub mod curl;
+pub mod fourier;
+pub mod gradient;
 mod perlin;
 
 pub use analytic::{ExpansionSettings, Falloff, Region, RotationSettings, Strength};
@@ -36,6 +45,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::collide::ColliderSettings;
 use crate::components::{CrossSection, EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
@@ -56,6 +66,11 @@ pub enum FieldTerm {
     Rotation(RotationSettings),
     /// Perlin vector noise.
     Perlin(PerlinSettings),
+    /// Band-limited Fourier noise, exactly periodic ([`fourier::FourierSettings`]).
+    Fourier(fourier::FourierSettings),
+    /// Curl noise: the curl of a Perlin vector potential, divergence-free
+    /// ([`curl::CurlNoiseSettings`]); bent around the field's `ramps`.
+    CurlNoise(curl::CurlNoiseSettings),
 }
 
 /// How a kinematic field's flow map `Phi_dt(x)` (the solution of `x' = u(x, t)` over one
@@ -129,6 +144,15 @@ pub struct FieldSettings {
     /// Direct evaluation or a baked grid. Default `Direct`.
     #[serde(default)]
     pub sampling: Sampling,
+    /// Solids the field's curl noise flows around and never into (Bridson's ramp: within
+    /// `length` of a solid the potential's tangential part fades, so the velocity's normal
+    /// part is 0 on the surface and the field stays divergence-free). Default none.
+    #[serde(default)]
+    pub ramps: Vec<curl::Ramp>,
+    /// Also ramp the curl noise within this distance (m) of each of the effect's colliders.
+    /// Default none.
+    #[serde(default)]
+    pub collider_ramp: Option<f32>,
 }
 
 impl FieldSettings {
@@ -141,7 +165,13 @@ impl FieldSettings {
             FieldTerm::Expansion(e) => v.field("Expansion", |v| e.validate(v)),
             FieldTerm::Rotation(r) => v.field("Rotation", |v| r.validate(v)),
             FieldTerm::Perlin(p) => p.validate(v),
+            FieldTerm::Fourier(f) => v.field("Fourier", |v| f.validate(v)),
+            FieldTerm::CurlNoise(c) => v.field("CurlNoise", |v| c.validate(v)),
         });
+        v.each("ramps", &self.ramps, |v, r| r.validate(v));
+        if let Some(length) = self.collider_ramp {
+            v.positive("collider_ramp", length.into());
+        }
         v.field("acts", |v| match self.acts {
             FieldCoupling::Wind { drag } => v.non_negative("drag", drag.into()),
             FieldCoupling::Kinematic { .. } => {}
@@ -162,6 +192,9 @@ pub struct CompiledField {
     constant: Vec3,
     shaped: Vec<FieldTerm>,
     noise: Vec<PerlinVector>,
+    fourier: Vec<fourier::FourierNoise>,
+    curl: Vec<curl::CurlNoise>,
+    ramps: Vec<curl::Ramp>,
     coupling: FieldCoupling,
     region: Option<Region>,
     strength: Strength,
@@ -178,6 +211,9 @@ impl CompiledField {
             constant: Vec3::ZERO,
             shaped: Vec::new(),
             noise: Vec::new(),
+            fourier: Vec::new(),
+            curl: Vec::new(),
+            ramps: s.ramps.clone(),
             coupling: s.acts,
             region: s.region,
             strength: s.strength.clone(),
@@ -189,13 +225,39 @@ impl CompiledField {
                 FieldTerm::Constant(c) => out.constant += *c,
                 FieldTerm::Expansion(_) | FieldTerm::Rotation(_) => out.shaped.push(*term),
                 FieldTerm::Perlin(p) => out.noise.push(PerlinVector::new(p)),
+                FieldTerm::Fourier(f) => out.fourier.push(fourier::FourierNoise::new(f)),
+                FieldTerm::CurlNoise(c) => out.curl.push(curl::CurlNoise::new(c)),
             }
         }
-        if let Sampling::Baked(b) = &s.sampling {
-            let direct = out.clone();
-            out.baked = Some(baked::BakedGrid::bake(b, |x| direct.direct_terms(x, 0.0)));
-        }
+        out.bake(s);
         out
+    }
+
+    /// Bakes the terms onto the field's grid, if it is sampled from one (at `t = 0`).
+    fn bake(&mut self, s: &FieldSettings) {
+        if let Sampling::Baked(b) = &s.sampling {
+            let direct = self.clone();
+            self.baked = Some(baked::BakedGrid::bake(b, |x| direct.direct_terms(x, 0.0)));
+        }
+    }
+
+    /// Adds ramps around the effect's collider planes (`collider_ramp`) and re-bakes.
+    pub fn ramp_colliders(&mut self, s: &FieldSettings, colliders: &[ColliderSettings]) {
+        let Some(length) = s.collider_ramp else {
+            return;
+        };
+        for c in colliders {
+            match c {
+                ColliderSettings::Plane(p) => self.ramps.push(curl::Ramp {
+                    shape: curl::RampShape::Plane {
+                        normal: p.normal,
+                        offset: p.offset,
+                    },
+                    length,
+                }),
+            }
+        }
+        self.bake(s);
     }
 
     /// Re-bakes a baked field whose terms change over time once `refresh` seconds have passed
@@ -218,10 +280,10 @@ impl CompiledField {
         true
     }
 
-    /// Whether the terms themselves (not the strength) change over time.
+    /// Whether the terms themselves (not the strength) change over time (evolving curl noise).
     #[must_use]
     pub fn terms_vary(&self) -> bool {
-        false
+        self.curl.iter().any(curl::CurlNoise::evolves)
     }
 
     /// The baked grid, if the field is baked.
@@ -257,7 +319,7 @@ impl CompiledField {
     /// The sum of the field's terms at `x` (m/s), evaluated exactly.
     #[must_use]
     #[inline]
-    pub fn direct_terms(&self, x: Vec3, _t: f64) -> Vec3 {
+    pub fn direct_terms(&self, x: Vec3, t: f64) -> Vec3 {
         let mut u = self.constant;
         for term in &self.shaped {
             u += match term {
@@ -266,7 +328,16 @@ impl CompiledField {
                 _ => Vec3::ZERO,
             };
         }
-        self.noise.iter().fold(u, |u, n| u + n.sample(x))
+        let u = self.noise.iter().fold(u, |u, n| u + n.sample(x));
+        let u = self.fourier.iter().fold(u, |u, n| u + n.velocity(x));
+        let t = t as f32;
+        self.curl.iter().fold(u, |u, c| {
+            u + if self.ramps.is_empty() {
+                c.velocity(x, t)
+            } else {
+                c.velocity_ramped(x, t, &self.ramps)
+            }
+        })
     }
 
     /// The field's velocity `u(x, t) = s(t) sum terms(x)` inside its region, 0 outside (m/s).
@@ -325,6 +396,19 @@ impl CompiledFields {
             fields: compiled,
             kinematic,
         }
+    }
+
+    /// Builds every field, with the ramps its `collider_ramp` asks for around `colliders`.
+    #[must_use]
+    pub fn compile_with_colliders(
+        fields: &[FieldSettings],
+        colliders: &[ColliderSettings],
+    ) -> Self {
+        let mut out = Self::compile(fields);
+        for (f, s) in out.fields.iter_mut().zip(fields) {
+            f.ramp_colliders(s, colliders);
+        }
+        out
     }
 
     /// Re-bakes the baked fields that are due at time `t` (s).
