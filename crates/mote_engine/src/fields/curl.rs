@@ -56,7 +56,6 @@ use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 use wide::f32x8;
 
-use super::MAX_OCTAVES;
 use super::gradient::{Fbm, GradientPerlin};
 use crate::validate::Validator;
 
@@ -107,39 +106,18 @@ pub struct CurlNoiseSettings {
     pub flow: Vec3,
 }
 
-fn one() -> u32 {
-    1
-}
-fn two() -> f32 {
-    2.0
-}
-fn half() -> f32 {
-    0.5
-}
+use super::perlin::{half, one, two};
 
 impl CurlNoiseSettings {
     /// Checks the parameters: amplitude >= 0, frequency > 0, octaves in `1..=8`,
     /// lacunarity > 0, gain in `(0, 1]`, evolution finite and >= 0. Reports under the field
     /// names.
     pub fn validate(&self, v: &mut Validator) {
-        v.non_negative("amplitude", self.amplitude.into());
-        v.positive("frequency", self.frequency.into());
-        if !(1..=MAX_OCTAVES).contains(&self.octaves) {
-            v.fail(
-                "octaves",
-                format!(
-                    "octaves must lie in 1..={MAX_OCTAVES} (got {})",
-                    self.octaves
-                ),
-            );
-        }
-        v.positive("lacunarity", self.lacunarity.into());
-        if v.finite("gain", self.gain.into()) && !(self.gain > 0.0 && self.gain <= 1.0) {
-            v.fail(
-                "gain",
-                format!("gain must lie in (0, 1] (got {})", self.gain),
-            );
-        }
+        super::perlin::validate_fbm(
+            v,
+            (self.amplitude, self.frequency),
+            (self.octaves, self.lacunarity, self.gain),
+        );
         v.non_negative("evolution", self.evolution.into());
     }
 }

@@ -1053,36 +1053,4 @@ mod tests {
     fn new_rejects_bad_resolution() {
         let _ = FourierNoise::new(&settings((1.0, 3.0), 24, 0, false));
     }
-
-    /// Rough timings (not a test of anything): `cargo test -p mote_engine --lib fields::fourier
-    /// -- --ignored --nocapture timings`.
-    #[test]
-    #[ignore = "timing report"]
-    fn timings() {
-        use std::time::Instant;
-        for n in [8, 16, 32, 64, 128] {
-            let s = settings((1.0, (n / 2 - 1).min(6) as f32), n, 1, true);
-            let mut bake = f64::INFINITY;
-            let mut f = None;
-            for _ in 0..5 {
-                let t = Instant::now();
-                f = Some(FourierNoise::new(&s));
-                bake = bake.min(t.elapsed().as_secs_f64());
-            }
-            let f = f.unwrap();
-            let mut r = rng(1);
-            let points: Vec<Vec3> = (0..50_000).map(|_| random_point(&mut r, 4.0)).collect();
-            let mut per = f64::INFINITY;
-            let mut sum = Vec3::ZERO;
-            for _ in 0..10 {
-                let t = Instant::now();
-                sum = points.iter().fold(Vec3::ZERO, |a, p| a + f.velocity(*p));
-                per = per.min(t.elapsed().as_nanos() as f64 / points.len() as f64);
-            }
-            println!(
-                "N {n}: bake {:.2} ms, {per:.1} ns/sample ({sum})",
-                bake * 1e3
-            );
-        }
-    }
 }

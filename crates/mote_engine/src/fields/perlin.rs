@@ -37,13 +37,13 @@ pub struct PerlinSettings {
     pub seed: u32,
 }
 
-fn one() -> u32 {
+pub(crate) fn one() -> u32 {
     1
 }
-fn two() -> f32 {
+pub(crate) fn two() -> f32 {
     2.0
 }
-fn half() -> f32 {
+pub(crate) fn half() -> f32 {
     0.5
 }
 
@@ -53,24 +53,32 @@ pub const MAX_OCTAVES: u32 = 8;
 impl PerlinSettings {
     /// Checks the parameters.
     pub fn validate(&self, v: &mut Validator) {
-        v.non_negative("amplitude", self.amplitude.into());
-        v.positive("frequency", self.frequency.into());
-        if !(1..=MAX_OCTAVES).contains(&self.octaves) {
-            v.fail(
-                "octaves",
-                format!(
-                    "octaves must lie in 1..={MAX_OCTAVES} (got {})",
-                    self.octaves
-                ),
-            );
-        }
-        v.positive("lacunarity", self.lacunarity.into());
-        if v.finite("gain", self.gain.into()) && !(self.gain > 0.0 && self.gain <= 1.0) {
-            v.fail(
-                "gain",
-                format!("gain must lie in (0, 1] (got {})", self.gain),
-            );
-        }
+        validate_fbm(
+            v,
+            (self.amplitude, self.frequency),
+            (self.octaves, self.lacunarity, self.gain),
+        );
+    }
+}
+
+/// The checks every fBm noise shares: amplitude >= 0, frequency > 0, octaves in
+/// `1..=MAX_OCTAVES`, lacunarity > 0, gain in `(0, 1]`, each under its field name.
+pub(crate) fn validate_fbm(
+    v: &mut Validator,
+    (amplitude, frequency): (f32, f32),
+    (octaves, lacunarity, gain): (u32, f32, f32),
+) {
+    v.non_negative("amplitude", amplitude.into());
+    v.positive("frequency", frequency.into());
+    if !(1..=MAX_OCTAVES).contains(&octaves) {
+        v.fail(
+            "octaves",
+            format!("octaves must lie in 1..={MAX_OCTAVES} (got {octaves})"),
+        );
+    }
+    v.positive("lacunarity", lacunarity.into());
+    if v.finite("gain", gain.into()) && !(gain > 0.0 && gain <= 1.0) {
+        v.fail("gain", format!("gain must lie in (0, 1] (got {gain})"));
     }
 }
 
