@@ -26,6 +26,7 @@ pub mod fields;
 pub mod forces;
 pub mod integrate;
 pub mod lifecycle;
+pub mod math;
 pub mod parallel;
 #[cfg(feature = "bevy_app")]
 pub mod plugin;

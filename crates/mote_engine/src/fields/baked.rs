@@ -29,25 +29,26 @@
 //! error `h^2/8 max|u''|` and norm 1): the error falls with the square of the spacing (halving
 //! `h` divides it by 4; the tests measure orders 1.95, 1.97, 1.99 going from 8 to 64 cells, and
 //! the bound is reached to within 1% at cell centres). The memory grows as `1/h^3`: 128^3
-//! cells take 24.6 MiB.
+//! cells take 32.8 MiB (16 bytes a node).
 //! Trilinear interpolation is only `C^0`: the sampled field's derivatives jump across cell
 //! faces, and a divergence-free field is not divergence-free once sampled (at cell scale).
 //!
 //! # Cost
 //! Bake: `(nx + 1)(ny + 1)(nz + 1)` calls of the field, split over z-slabs on bevy's compute
 //! pool (bitwise the same result as one thread). Sample: 3 subtractions, 3 multiplications,
-//! clamps and floors to find the cell, 8 reads of 12 bytes (2 slabs, 4 rows: 4 cache-line pairs
-//! at random points), then 3 subtractions, 42 multiplications and 21 additions for the
-//! weights and blends. Memory-bound: the noise notes measure a 128^3 grid (24.6 MiB, beyond
-//! cache) at about 45 ns a sample at random points and about 17 ns when the points are sorted
-//! by [`BakedGrid::sort_key`] (64^3: 27 ns and 17 ns). [`BakedGrid::sample_x8`] does the arithmetic 8 points
-//! wide with [`wide::f32x8`] (the gathers stay scalar) and returns bitwise the same values.
+//! clamps and floors ([`crate::math::floor`]) to find the cell, 8 aligned 16-byte reads (2
+//! slabs, 4 rows: 4 cache-line pairs at random points), then 7 blends of 4-wide vectors. An
+//! 8-wide structure-of-arrays sampler was tried and dropped: without AVX2 gathers its 24 scalar
+//! loads per point cost more than this. Memory-bound beyond cache: measured here (2-core Xeon
+//! VM, default x86-64 target, 1M points in the box) a 128^3 grid (32.8 MiB) costs about 60 ns a
+//! sample at random points and about 27 ns when the points are sorted by
+//! [`BakedGrid::sort_key`]; 64^3 (4.3 MiB) about 45 ns and 30 ns; 32^3 (0.6 MiB, in cache)
+//! about 30 ns in any order (`mote bench --fields` has the stage's figures).
 
 use std::fmt;
 
-use glam::{DVec3, UVec3, Vec3};
+use glam::{DVec3, UVec3, Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
-use wide::f32x8;
 
 use crate::validate::Validator;
 
@@ -57,8 +58,8 @@ pub const MIN_RESOLUTION: u32 = 2;
 /// Most cells accepted on the longest side of the box.
 pub const MAX_RESOLUTION: u32 = 512;
 
-/// Most grid nodes accepted: `2^26` (64 Mi) nodes of 12 bytes, 768 MiB. A cube of
-/// resolution 405 (406^3 nodes, 766 MiB) is the largest that fits; 512^3 cells do not.
+/// Most grid nodes accepted: `2^26` (64 Mi) nodes of 16 bytes, 1 GiB. A cube of
+/// resolution 405 (406^3 nodes, 1021 MiB) is the largest that fits; 512^3 cells do not.
 pub const MAX_NODES: u64 = 1 << 26;
 
 /// Smallest cell size accepted, relative to the largest magnitude of a bound on that axis:
@@ -83,7 +84,7 @@ pub struct BakeSettings {
     pub max: Vec3,
     /// Cells on the longest side of the box, `2..=512`. The other sides get cells of (nearly)
     /// the same size, at least one: see the [module docs](self). The grid must stay within
-    /// [`MAX_NODES`] nodes (12 bytes each).
+    /// [`MAX_NODES`] nodes (16 bytes each).
     pub resolution: u32,
     /// Seconds between re-bakes of a time-varying field, > 0; `None` (the default): bake once.
     /// Between bakes the grid lags the field by up to this long.
@@ -180,12 +181,12 @@ impl BakeSettings {
         self.layout_if_sane().map(|l| l.cells)
     }
 
-    /// Bytes the node values of the baked grid will take, `12 (nx + 1)(ny + 1)(nz + 1)`;
+    /// Bytes the node values of the baked grid will take, `16 (nx + 1)(ny + 1)(nz + 1)`;
     /// `None` when the bounds or the resolution are invalid. O(1).
     #[must_use]
     pub fn memory_bytes(&self) -> Option<u64> {
         self.layout_if_sane()
-            .map(|l| l.node_count() * size_of::<Vec3>() as u64)
+            .map(|l| l.node_count() * size_of::<Vec3A>() as u64)
     }
 
     fn layout_if_sane(&self) -> Option<Layout> {
@@ -255,8 +256,8 @@ impl Layout {
 }
 
 /// A field baked onto a regular grid of nodes (see the [module docs](self)): `(nx + 1)(ny +
-/// 1)(nz + 1)` velocities (m/s, `Vec3` of f32, 12 bytes each), x fastest, read by trilinear
-/// interpolation ([`sample`](Self::sample), [`sample_x8`](Self::sample_x8)).
+/// 1)(nz + 1)` velocities (m/s, [`Vec3A`] of f32, 16 bytes each, so every corner is one aligned
+/// SIMD load), x fastest, read by trilinear interpolation ([`sample`](Self::sample)).
 #[derive(Clone, PartialEq)]
 pub struct BakedGrid {
     settings: BakeSettings,
@@ -269,7 +270,8 @@ pub struct BakedGrid {
     stride_y: usize,
     /// Index stride of one step in z (one slab): `(nx + 1)(ny + 1)`.
     stride_z: usize,
-    values: Vec<Vec3>,
+    /// Node values, 16-byte aligned so each corner read is one SIMD load.
+    values: Vec<Vec3A>,
 }
 
 impl fmt::Debug for BakedGrid {
@@ -297,7 +299,7 @@ struct Located<T> {
 macro_rules! split_axis {
     ($t:expr, $zero:expr, $upper:expr, $last:expr) => {{
         let t = $t.max($zero).min($upper);
-        let i = t.floor().min($last);
+        let i = $crate::math::Floor::floor_lanes(t).min($last);
         (i, t - i)
     }};
 }
@@ -344,7 +346,7 @@ impl BakedGrid {
             last: (n - 1).as_vec3(),
             stride_y,
             stride_z,
-            values: vec![Vec3::ZERO; nodes],
+            values: vec![Vec3A::ZERO; nodes],
         };
         grid.fill(parallel, &f);
         grid
@@ -368,13 +370,13 @@ impl BakedGrid {
         let (stride_y, stride_z) = (self.stride_y, self.stride_z);
         let slabs = layout.cells.z as usize + 1;
         // Fills whole z-slabs, the first being `first_slab`.
-        let fill_slabs = |first_slab: usize, out: &mut [Vec3]| {
+        let fill_slabs = |first_slab: usize, out: &mut [Vec3A]| {
             for (s, slab) in out.chunks_exact_mut(stride_z).enumerate() {
                 let z = layout.coordinate(2, (first_slab + s) as u32);
                 for (j, row) in slab.chunks_exact_mut(stride_y).enumerate() {
                     let y = layout.coordinate(1, j as u32);
                     for (i, value) in row.iter_mut().enumerate() {
-                        *value = f(Vec3::new(layout.coordinate(0, i as u32), y, z));
+                        *value = f(Vec3::new(layout.coordinate(0, i as u32), y, z)).into();
                     }
                 }
             }
@@ -432,17 +434,17 @@ impl BakedGrid {
         self.layout.h
     }
 
-    /// Heap bytes of the node values: `12 (nx + 1)(ny + 1)(nz + 1)` (the allocation's
-    /// capacity; the struct itself adds `size_of::<BakedGrid>()`). 128^3 cells: 25 760 268 B,
-    /// 24.6 MiB.
+    /// Heap bytes of the node values: `16 (nx + 1)(ny + 1)(nz + 1)` (the allocation's
+    /// capacity; the struct itself adds `size_of::<BakedGrid>()`). 128^3 cells: 34 347 024 B,
+    /// 32.8 MiB.
     #[must_use]
     pub fn memory_bytes(&self) -> usize {
-        self.values.capacity() * size_of::<Vec3>()
+        self.values.capacity() * size_of::<Vec3A>()
     }
 
     /// The node values (m/s), x fastest: node `(i, j, k)` at `i + (nx + 1)(j + (ny + 1) k)`.
     #[must_use]
-    pub fn values(&self) -> &[Vec3] {
+    pub fn values(&self) -> &[Vec3A] {
         &self.values
     }
 
@@ -521,55 +523,7 @@ impl BakedGrid {
         let c11 = v[base + sz + sy] * gx + v[base + sz + sy + 1] * fx;
         let c0 = c00 * gy + c10 * fy;
         let c1 = c01 * gy + c11 * fy;
-        c0 * gz + c1 * fz
-    }
-
-    /// [`sample`](Self::sample) at 8 points at once: `x` holds their x, y and z coordinates
-    /// (m) lane by lane; returns the x, y and z components of the velocity (m/s). Finding the
-    /// cells and weighting runs on [`f32x8`] lanes; the 24 node reads (8 corners of 3
-    /// components) per point are scalar gathers. The operations are those of
-    /// [`sample`](Self::sample) in the same order (no fused multiply-add), so the result is
-    /// bitwise the same as 8 scalar samples.
-    #[must_use]
-    pub fn sample_x8(&self, x: [f32x8; 3]) -> [f32x8; 3] {
-        let l = &self.layout;
-        let axis = |a: usize| {
-            let t = (x[a] - f32x8::splat(l.min[a])) * f32x8::splat(l.inv_h[a]);
-            split_axis!(
-                t,
-                f32x8::ZERO,
-                f32x8::splat(self.upper[a]),
-                f32x8::splat(self.last[a])
-            )
-        };
-        let (ax, ay, az) = (axis(0), axis(1), axis(2));
-        let (ix, iy, iz) = (ax.0.to_array(), ay.0.to_array(), az.0.to_array());
-        let (sy, sz) = (self.stride_y, self.stride_z);
-        let offsets = [0, 1, sy, sy + 1, sz, sz + 1, sz + sy, sz + sy + 1];
-        // corners[corner][component][lane]
-        let mut corners = [[[0.0_f32; 8]; 3]; 8];
-        for lane in 0..8 {
-            let base = self.base([ix[lane], iy[lane], iz[lane]]);
-            for (corner, offset) in corners.iter_mut().zip(offsets) {
-                let v = self.values[base + offset];
-                corner[0][lane] = v.x;
-                corner[1][lane] = v.y;
-                corner[2][lane] = v.z;
-            }
-        }
-        let (fx, fy, fz) = (ax.1, ay.1, az.1);
-        let (gx, gy, gz) = (f32x8::ONE - fx, f32x8::ONE - fy, f32x8::ONE - fz);
-        let component = |k: usize| {
-            let c = |corner: usize| f32x8::new(corners[corner][k]);
-            let c00 = c(0) * gx + c(1) * fx;
-            let c10 = c(2) * gx + c(3) * fx;
-            let c01 = c(4) * gx + c(5) * fx;
-            let c11 = c(6) * gx + c(7) * fx;
-            let c0 = c00 * gy + c10 * fy;
-            let c1 = c01 * gy + c11 * fy;
-            c0 * gz + c1 * fz
-        };
-        [component(0), component(1), component(2)]
+        (c0 * gz + c1 * fz).into()
     }
 
     /// Sort key of the cell [`sample`](Self::sample) reads for `x`: its linear index
@@ -578,7 +532,7 @@ impl BakedGrid {
     /// nodes.
     ///
     /// Why: samples at random points read 8 nodes from anywhere in the grid, and a grid beyond
-    /// cache (128^3 is 24.6 MiB) makes each sample wait on memory (about 45 ns). Sorting the
+    /// cache (128^3 is 32.8 MiB) makes each sample wait on memory (about 45 ns). Sorting the
     /// particles by this key (about 33 ms per 1M particles, per the noise notes) makes
     /// consecutive samples read the node array in increasing address order: points in one
     /// cell share its 8 nodes, neighbours in x share 4, and the working set is two slabs of
@@ -630,9 +584,12 @@ mod tests {
         )
     }
 
-    fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
+    fn bits<V: Copy + Into<Vec3>>(v: &[V]) -> Vec<[u32; 3]> {
         v.iter()
-            .map(|v| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()])
+            .map(|&v| {
+                let v: Vec3 = v.into();
+                [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]
+            })
             .collect()
     }
 
@@ -692,7 +649,7 @@ mod tests {
                     let node = UVec3::new(i, j, k);
                     assert_eq!(g.node_index(node), index);
                     let p = g.node_position(node);
-                    assert_eq!(g.values()[index], p);
+                    assert_eq!(Vec3::from(g.values()[index]), p);
                     let expected = s.min + Vec3::new(i as f32, j as f32, k as f32) * 0.25;
                     assert!((p - expected).abs().max_element() <= 1e-6, "{p} {expected}");
                     index += 1;
@@ -715,7 +672,7 @@ mod tests {
                     let node = UVec3::new(i, j, k);
                     let x = g.node_position(node);
                     let got = g.sample(x);
-                    let want = g.values()[g.node_index(node)];
+                    let want = Vec3::from(g.values()[g.node_index(node)]);
                     assert_eq!(bits(&[got]), bits(&[want]), "node {node} at {x}");
                 }
             }
@@ -733,7 +690,7 @@ mod tests {
                 for i in 0..n.x {
                     let node = UVec3::new(i, j, k);
                     let got = g.sample(g.node_position(node));
-                    let want = g.values()[g.node_index(node)];
+                    let want = Vec3::from(g.values()[g.node_index(node)]);
                     worst = worst.max((got - want).abs().max_element());
                 }
             }
@@ -879,7 +836,7 @@ mod tests {
     fn clamps_outside_the_box() {
         let s = settings(Vec3::new(-1.0, 0.0, 2.0), Vec3::new(1.0, 0.5, 3.0), 8);
         let g = BakedGrid::bake(&s, wiggly);
-        let v = |node: UVec3| g.values()[g.node_index(node)];
+        let v = |node: UVec3| Vec3::from(g.values()[g.node_index(node)]);
         let n = g.cells();
         // Beyond a corner: that corner's node value, exactly.
         assert_eq!(g.sample(s.min - 5.0), v(UVec3::ZERO));
@@ -911,47 +868,6 @@ mod tests {
             v(UVec3::X * n.x)
         );
         assert_eq!(g.sample(Vec3::NEG_INFINITY), v(UVec3::ZERO));
-    }
-
-    #[test]
-    fn x8_is_bitwise_the_scalar_sample() {
-        let mut rng = Pcg32::seed_from_u64(8);
-        let boxes = [
-            settings(Vec3::new(-1.0, 0.0, 2.0), Vec3::new(1.0, 0.5, 3.0), 8),
-            settings(Vec3::new(-0.37, 1.1, 2.9), Vec3::new(0.61, 1.93, 3.3), 13),
-            settings(
-                Vec3::new(-40.0, -3.0, 10.0),
-                Vec3::new(25.0, 12.0, 31.0),
-                37,
-            ),
-            settings(Vec3::ZERO, Vec3::new(1.0, 1e-3, 1.0), 2),
-        ];
-        let specials = [
-            Vec3::new(f32::NAN, 0.0, 0.0),
-            Vec3::INFINITY,
-            Vec3::NEG_INFINITY,
-            Vec3::new(-0.0, f32::MAX, f32::MIN),
-        ];
-        for s in &boxes {
-            let g = BakedGrid::bake(s, wiggly);
-            for round in 0..500 {
-                let mut p: [Vec3; 8] = std::array::from_fn(|_| point(&mut rng, s, 0.3));
-                p[0] = s.min;
-                p[1] = s.max;
-                if round % 10 == 0 {
-                    p[2..6].copy_from_slice(&specials);
-                }
-                let lanes = |a: usize| f32x8::new(p.map(|p| p[a]));
-                let got = g
-                    .sample_x8([lanes(0), lanes(1), lanes(2)])
-                    .map(|c| c.to_array());
-                for (lane, &x) in p.iter().enumerate() {
-                    let want = g.sample(x);
-                    let got = Vec3::new(got[0][lane], got[1][lane], got[2][lane]);
-                    assert_eq!(bits(&[got]), bits(&[want]), "{x}: {got} vs {want}");
-                }
-            }
-        }
     }
 
     #[test]
@@ -1043,12 +959,12 @@ mod tests {
     #[test]
     fn memory_of_a_128_cubed_grid() {
         let s = settings(Vec3::splat(-5.0), Vec3::splat(5.0), 128);
-        assert_eq!(s.memory_bytes(), Some(129 * 129 * 129 * 12));
+        assert_eq!(s.memory_bytes(), Some(129 * 129 * 129 * 16));
         let g = BakedGrid::bake(&s, |x| x);
         assert_eq!(g.nodes(), UVec3::splat(129));
-        assert_eq!(g.memory_bytes(), 25_760_268);
+        assert_eq!(g.memory_bytes(), 34_347_024);
         let mib = g.memory_bytes() as f64 / f64::from(1 << 20);
-        assert!((mib - 24.57).abs() < 0.01, "{mib}");
+        assert!((mib - 32.76).abs() < 0.01, "{mib}");
         assert!(format!("{g:?}").contains("nodes: 2146689"));
     }
 

@@ -38,9 +38,10 @@
 //! The arithmetic is written once, generic over the lane type (`f32` or `f32x8`), with the same
 //! operations in the same order and no fused multiply-add, so [`GradientPerlin::sample_x8`]
 //! returns exactly the bits of [`GradientPerlin::sample`] per lane (the tests check agreement to
-//! a few ulps and in practice find equality). The 8-wide path gathers the permutation table per
-//! lane (scalar loads) and derives the gradient components from the hash by integer arithmetic
-//! (bit masks shifted by the hash), without branches.
+//! a few ulps and in practice find equality). The 8-wide path gathers the permutation table and the
+//! gradient table per lane (scalar loads; SSE2 has no gather and no per-lane variable shift, so
+//! table loads are the cheapest selection there), then runs the arithmetic on 8 lanes. Floors go
+//! through [`crate::math`], since `floor` is a libm call on the default x86-64 target.
 
 use std::ops::{Add, Mul, Sub};
 
@@ -48,6 +49,8 @@ use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 use wide::{f32x8, i32x8};
+
+use crate::math::{floor, floor_x8};
 
 /// Bound of `|n|` for the 3D noise (dimensionless), with margin: the largest `|n|` found over
 /// 16M random points (8 seeds), refined by local ascent, is 1.024. The value is not clamped;
@@ -127,31 +130,8 @@ const fn to_f32<const N: usize, const M: usize>(t: [[i8; N]; M]) -> [[f32; N]; M
     out
 }
 
-/// Bit masks of a gradient table: for component `a`, `(plus, minus)` with bit `h` set where
-/// gradient `h` has component `+1` (resp. `-1`). Component `a` of gradient `h` is then
-/// `((plus >> h) & 1) - ((minus >> h) & 1)`, branch-free.
-const fn sign_masks<const N: usize, const M: usize>(t: [[i8; N]; M]) -> [[u32; 2]; N] {
-    let mut out = [[0u32; 2]; N];
-    let mut h = 0;
-    while h < M {
-        let mut a = 0;
-        while a < N {
-            if t[h][a] > 0 {
-                out[a][0] |= 1 << h;
-            } else if t[h][a] < 0 {
-                out[a][1] |= 1 << h;
-            }
-            a += 1;
-        }
-        h += 1;
-    }
-    out
-}
-
 const GRAD3_F: [[f32; 3]; 16] = to_f32(GRAD3);
 const GRAD4_F: [[f32; 4]; 32] = to_f32(GRAD4);
-const GRAD3_MASKS: [[u32; 2]; 3] = sign_masks(GRAD3);
-const GRAD4_MASKS: [[u32; 2]; 4] = sign_masks(GRAD4);
 
 /// The arithmetic the scalar and 8-wide paths share (`f32` and `f32x8`).
 trait Lane: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
@@ -253,16 +233,6 @@ fn lattice(floored: f32) -> usize {
     ((floored as i32) & 255) as usize
 }
 
-/// Component `a` of the gradients selected by `h` (already masked to the table size), as
-/// `f32x8`, from the table's bit masks.
-#[inline(always)]
-fn grad_component(h: i32x8, masks: [u32; 2]) -> f32x8 {
-    let one = i32x8::splat(1);
-    let plus = (i32x8::splat(masks[0] as i32) >> h) & one;
-    let minus = (i32x8::splat(masks[1] as i32) >> h) & one;
-    f32x8::from_i32x8(plus - minus)
-}
-
 /// Perlin's improved noise with its analytic gradient, 3D and 4D (see the module doc for the
 /// formula, range and smoothness). Holds only the seeded permutation table (512 bytes); reads
 /// nothing else, writes nothing.
@@ -330,7 +300,7 @@ impl GradientPerlin {
     #[must_use]
     #[inline]
     pub fn sample(&self, p: Vec3) -> (f32, Vec3) {
-        let i = [p.x.floor(), p.y.floor(), p.z.floor()];
+        let i = [floor(p.x), floor(p.y), floor(p.z)];
         let f = [p.x - i[0], p.y - i[1], p.z - i[2]];
         let h = self.corners3(lattice(i[0]), lattice(i[1]), lattice(i[2]));
         let g = h.map(|h| GRAD3_F[usize::from(h & 15)]);
@@ -344,21 +314,21 @@ impl GradientPerlin {
     #[must_use]
     #[inline]
     pub fn sample_x8(&self, x: f32x8, y: f32x8, z: f32x8) -> (f32x8, [f32x8; 3]) {
-        let i = [x.floor(), y.floor(), z.floor()];
+        let i = [floor_x8(x), floor_x8(y), floor_x8(z)];
         let f = [x - i[0], y - i[1], z - i[2]];
         let ii = i.map(|v| (v.round_int() & i32x8::splat(255)).to_array());
-        let mut h = [[0i32; 8]; 8];
+        // g[corner][axis][lane]
+        let mut g = [[[0.0f32; 8]; 3]; 8];
         for l in 0..8 {
             let c = self.corners3(ii[0][l] as usize, ii[1][l] as usize, ii[2][l] as usize);
-            for (hc, cv) in h.iter_mut().zip(c) {
-                hc[l] = i32::from(cv);
+            for (gc, h) in g.iter_mut().zip(c) {
+                let grad = GRAD3_F[usize::from(h & 15)];
+                for a in 0..3 {
+                    gc[a][l] = grad[a];
+                }
             }
         }
-        let g = h.map(|hc| {
-            let hc = i32x8::new(hc) & i32x8::splat(15);
-            GRAD3_MASKS.map(|m| grad_component(hc, m))
-        });
-        core3(f, &g)
+        core3(f, &g.map(|gc| gc.map(f32x8::new)))
     }
 
     /// 4D noise value `n(p, w)` (dimensionless, `|n| <= `[`VALUE_BOUND_4D`]) and its exact
@@ -367,7 +337,7 @@ impl GradientPerlin {
     #[must_use]
     #[inline]
     pub fn sample4(&self, p: Vec3, w: f32) -> (f32, Vec3) {
-        let i = [p.x.floor(), p.y.floor(), p.z.floor(), w.floor()];
+        let i = [floor(p.x), floor(p.y), floor(p.z), floor(w)];
         let f = [p.x - i[0], p.y - i[1], p.z - i[2], w - i[3]];
         let h = self.corners4(lattice(i[0]), lattice(i[1]), lattice(i[2]), lattice(i[3]));
         let g = h.map(|h| GRAD4_F[usize::from(h & 31)]);
@@ -379,10 +349,11 @@ impl GradientPerlin {
     #[must_use]
     #[inline]
     pub fn sample4_x8(&self, x: f32x8, y: f32x8, z: f32x8, w: f32x8) -> (f32x8, [f32x8; 3]) {
-        let i = [x.floor(), y.floor(), z.floor(), w.floor()];
+        let i = [floor_x8(x), floor_x8(y), floor_x8(z), floor_x8(w)];
         let f = [x - i[0], y - i[1], z - i[2], w - i[3]];
         let ii = i.map(|v| (v.round_int() & i32x8::splat(255)).to_array());
-        let mut h = [[0i32; 8]; 16];
+        // g[corner][axis][lane]
+        let mut g = [[[0.0f32; 8]; 4]; 16];
         for l in 0..8 {
             let c = self.corners4(
                 ii[0][l] as usize,
@@ -390,15 +361,14 @@ impl GradientPerlin {
                 ii[2][l] as usize,
                 ii[3][l] as usize,
             );
-            for (hc, cv) in h.iter_mut().zip(c) {
-                hc[l] = i32::from(cv);
+            for (gc, h) in g.iter_mut().zip(c) {
+                let grad = GRAD4_F[usize::from(h & 31)];
+                for a in 0..4 {
+                    gc[a][l] = grad[a];
+                }
             }
         }
-        let g = h.map(|hc| {
-            let hc = i32x8::new(hc) & i32x8::splat(31);
-            GRAD4_MASKS.map(|m| grad_component(hc, m))
-        });
-        core4(f, &g)
+        core4(f, &g.map(|gc| gc.map(f32x8::new)))
     }
 }
 
@@ -417,7 +387,7 @@ const OCTAVE_STEP: [f32; 4] = [
 #[inline(always)]
 fn octave_offset(k: u32, a: usize) -> f32 {
     let v = k as f32 * OCTAVE_STEP[a];
-    v - v.floor()
+    v - floor(v)
 }
 
 /// Fractal Brownian motion over [`GradientPerlin`]:
@@ -670,19 +640,6 @@ mod tests {
         for (h, g) in GRAD4.iter().enumerate() {
             assert_eq!(g.iter().filter(|c| **c != 0).count(), 3);
             assert!(!GRAD4[..h].contains(g), "4D entry {h} repeated");
-        }
-        // The bit masks reproduce the tables.
-        for (h, g) in GRAD3.iter().enumerate() {
-            for (m, ga) in GRAD3_MASKS.iter().zip(g) {
-                let c = ((m[0] >> h) & 1) as i8 - ((m[1] >> h) & 1) as i8;
-                assert_eq!(c, *ga);
-            }
-        }
-        for (h, g) in GRAD4.iter().enumerate() {
-            for (m, ga) in GRAD4_MASKS.iter().zip(g) {
-                let c = ((m[0] >> h) & 1) as i8 - ((m[1] >> h) & 1) as i8;
-                assert_eq!(c, *ga);
-            }
         }
     }
 

@@ -32,6 +32,7 @@
 
 pub mod analytic;
 pub mod baked;
+pub mod batch;
 pub mod curl;
 pub mod fourier;
 pub mod gradient;
@@ -482,10 +483,70 @@ impl CompiledFields {
     }
 }
 
+/// What the Advect stage does to one effect's particles in this pass, worked out once per pass.
+#[derive(Clone, Copy)]
+struct AdvectPlan<'a> {
+    fields: &'a CompiledFields,
+    /// Time of the pass (s): the clock plus the substeps already taken.
+    t: f64,
+    /// The effect's (sub)step (s).
+    dt: f32,
+    /// The flow's scheme, when the kinematic velocity is set in this pass.
+    kinematic: Option<AdvectionScheme>,
+    /// Whether wind forces are added in this pass.
+    wind: bool,
+}
+
+impl AdvectPlan<'_> {
+    /// Advects one run of the effect's particles, batch by batch (see [`batch`]).
+    fn run(&self, forces: &mut [Force], xs: &[Position], vs: &mut [Velocity], ss: &[CrossSection]) {
+        const B: usize = batch::BATCH;
+        let mut x = [Vec3::ZERO; B];
+        let mut out = [Vec3::ZERO; B];
+        let mut v = [Vec3::ZERO; B];
+        let mut s = [0.0f32; B];
+        let chunks = forces
+            .chunks_mut(B)
+            .zip(xs.chunks(B))
+            .zip(vs.chunks_mut(B).zip(ss.chunks(B)));
+        for ((fc, xc), (vc, sc)) in chunks {
+            let n = xc.len();
+            let (x, out) = (&mut x[..n], &mut out[..n]);
+            for (x, p) in x.iter_mut().zip(xc) {
+                *x = p.0;
+            }
+            if let Some(scheme) = self.kinematic {
+                self.fields.flow_map_batch(scheme, x, self.t, self.dt, out);
+                for ((v, o), x) in vc.iter_mut().zip(out.iter()).zip(x.iter()) {
+                    v.0 = (*o - *x) / self.dt;
+                }
+            }
+            if self.wind {
+                let (v, s) = (&mut v[..n], &mut s[..n]);
+                for ((v, s), (vp, sp)) in v.iter_mut().zip(s.iter_mut()).zip(vc.iter().zip(sc)) {
+                    *v = vp.0;
+                    *s = sp.0;
+                }
+                for (o, f) in out.iter_mut().zip(fc.iter()) {
+                    *o = f.0;
+                }
+                self.fields.add_wind_force_batch(x, v, s, self.t, out);
+                for (f, o) in fc.iter_mut().zip(out.iter()) {
+                    f.0 = *o;
+                }
+            }
+        }
+    }
+}
+
 /// Advect stage, built-in part: adds each effect's wind fields' force (every force pass) and,
 /// on the first pass of each (sub)step, sets the velocity of particles of effects with
 /// kinematic fields to the flow's average velocity over the step. Reads position,
 /// cross-section and the clock; writes force and velocity.
+///
+/// What to do for each effect is worked out once per pass; each table's particles are then
+/// taken in runs of one effect and evaluated in batches ([`batch`]), split over the compute
+/// pool.
 #[allow(clippy::type_complexity)]
 pub fn apply_velocity_fields(
     mut q: Query<(
@@ -500,15 +561,34 @@ pub fn apply_velocity_fields(
     clock: Res<SimClock>,
     par: Res<Parallelism>,
 ) {
-    let table = &*table;
-    let passes = &*passes;
-    if table
-        .iter()
-        .all(|(_, slot)| slot.params.fields.fields.is_empty())
-    {
+    let (time, substep) = (clock.time, f64::from(passes.substep));
+    let mut plans: Vec<Option<AdvectPlan>> = vec![None; table.id_bound()];
+    for (id, slot) in table.iter() {
+        let fields = &slot.params.fields;
+        let (Some(ep), Some(plan)) = (passes.effect(id.index()), plans.get_mut(id.index())) else {
+            continue;
+        };
+        if fields.fields.is_empty() || !passes.wants_forces(id.index()) {
+            continue;
+        }
+        let kinematic = fields
+            .kinematic
+            .filter(|_| ep.status == PassStatus::Start && ep.dt > 0.0);
+        let wind = fields.has_wind();
+        if kinematic.is_some() || wind {
+            *plan = Some(AdvectPlan {
+                fields,
+                t: time + substep * f64::from(ep.dt),
+                dt: ep.dt,
+                kinematic,
+                wind,
+            });
+        }
+    }
+    if plans.iter().all(Option::is_none) {
         return;
     }
-    let (time, substep) = (clock.time, f64::from(passes.substep));
+    let plans = &plans;
     for_each_table!(q, |(
         mut forces,
         positions,
@@ -520,31 +600,23 @@ pub fn apply_velocity_fields(
         par_for_slices(
             par.parallel,
             data,
-            |(forces, positions, velocities, sections, effects)| {
-                let mut lookup = table.lookup();
-                let items = forces
-                    .iter_mut()
-                    .zip(positions)
-                    .zip(velocities.iter_mut())
-                    .zip(sections.iter().zip(effects));
-                for (((f, x), v), (s, e)) in items {
-                    let Some(p) = lookup.params(*e) else { continue };
-                    if p.fields.fields.is_empty() || !passes.wants_forces(e.index()) {
-                        continue;
+            |(mut forces, mut positions, mut velocities, mut sections, mut effects)| {
+                // Runs of one effect: within a table, particles of an effect are mostly
+                // contiguous (spawned together).
+                while let Some(&first) = effects.first() {
+                    let len = effects
+                        .iter()
+                        .position(|e| *e != first)
+                        .unwrap_or(effects.len());
+                    let (f, fr) = std::mem::take(&mut forces).split_at_mut(len);
+                    let (x, xr) = positions.split_at(len);
+                    let (v, vr) = std::mem::take(&mut velocities).split_at_mut(len);
+                    let (s, sr) = sections.split_at(len);
+                    if let Some(Some(plan)) = plans.get(first.index()) {
+                        plan.run(f, x, v, s);
                     }
-                    let Some(ep) = passes.effect(e.index()) else {
-                        continue;
-                    };
-                    let t = time + substep * f64::from(ep.dt);
-                    if let Some(scheme) = p.fields.kinematic
-                        && ep.status == PassStatus::Start
-                        && ep.dt > 0.0
-                    {
-                        v.0 = (p.fields.flow_map(scheme, x.0, t, ep.dt) - x.0) / ep.dt;
-                    }
-                    if p.fields.has_wind() {
-                        f.0 += p.fields.force(x.0, v.0, s.0, t);
-                    }
+                    (forces, positions, velocities, sections) = (fr, xr, vr, sr);
+                    effects = &effects[len..];
                 }
             },
         );
