@@ -15,7 +15,13 @@
 //!   ball. Barnes-Hut at 100k takes about a second per call on 2 cores, so that group takes
 //!   10 flat samples of one iteration each (about 25 s with its warm-up).
 //!
-//! `cargo bench --bench pipeline`; `mote bench` runs the same scenes and writes JSON.
+//! - `fields/<kind>/<order>`: the Advect stage alone on 100k particles with one kinematic
+//!   field (Euler scheme: one evaluation per particle): direct Perlin (the noise crate),
+//!   direct curl noise (8-wide) and curl noise baked at 64^3, at random and sorted particle
+//!   order, one thread.
+//!
+//! `cargo bench --bench pipeline`; `mote bench` runs the same scenes and writes JSON
+//! (`mote bench --fields` the field ones at 1M particles).
 
 use criterion::{
     BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
@@ -33,7 +39,12 @@ const PARTICLES: [usize; 2] = [100_000, 1_000_000];
 
 fn pipeline(c: &mut Criterion) {
     let pool = mote::parallel::init_compute_pool();
-    for scenario in [Scenario::Fountain, Scenario::FountainNoiseless] {
+    for scenario in [
+        Scenario::Fountain,
+        Scenario::FountainNoiseless,
+        Scenario::FountainCurl,
+        Scenario::FountainCurlBaked,
+    ] {
         for n in PARTICLES {
             let mut group = c.benchmark_group(format!("{}/{n}", scenario.name()));
             group
@@ -139,9 +150,29 @@ fn mutual_gravity(c: &mut Criterion) {
     }
 }
 
+fn fields(c: &mut Criterion) {
+    use mote_bench::fields::{FieldKind, Order, field_simulation};
+    let n = 100_000;
+    let mut group = c.benchmark_group("fields");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(3))
+        .throughput(Throughput::Elements(n as u64));
+    for kind in [FieldKind::Perlin, FieldKind::Curl, FieldKind::CurlBaked(64)] {
+        for order in [Order::Random, Order::Sorted] {
+            let mut sim = field_simulation(kind, n, order, false);
+            group.bench_function(BenchmarkId::new(kind.name(), order.name()), |b| {
+                b.iter(|| sim.run_stage(mote::MoteSystems::Advect));
+            });
+        }
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     pipeline,
+    fields,
     integrators,
     grid,
     cloth_springs,

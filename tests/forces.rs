@@ -113,6 +113,7 @@ fn perlin_wind_field_matches_its_sampled_velocity() {
         lacunarity: 2.0,
         gain: 0.5,
         seed: 4,
+        evolution: 0.0,
     };
     let field = FieldSettings {
         velocity: vec![
@@ -134,7 +135,7 @@ fn perlin_wind_field_matches_its_sampled_velocity() {
     let compiled = CompiledField::compile(&field);
     let mut spread = 0.0f32;
     for (e, x, v, _) in &ps {
-        let n = noise.sample(*x);
+        let n = noise.sample(*x, 0.0);
         // fBm normalised to one octave's range, times the amplitude.
         assert!(n.abs().max_element() <= 2.0 + 1e-5, "noise {n}");
         spread += n.length();
@@ -157,16 +158,20 @@ fn perlin_components_are_decorrelated() {
         lacunarity: 2.0,
         gain: 0.5,
         seed: 17,
+        evolution: 0.0,
     };
     let noise = PerlinVector::new(&perlin);
     let mut rng = rand_pcg::Pcg32::seed_from_u64(2);
     let samples: Vec<Vec3> = (0..20_000)
         .map(|_| {
-            noise.sample(Vec3::new(
-                rng.random_range(-50.0..50.0),
-                rng.random_range(-50.0..50.0),
-                rng.random_range(-50.0..50.0),
-            ))
+            noise.sample(
+                Vec3::new(
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-50.0..50.0),
+                ),
+                0.0,
+            )
         })
         .collect();
     let corr = |i: usize, j: usize| {

@@ -242,6 +242,7 @@ fn a_baked_field_matches_the_direct_one_and_its_error_falls_with_h_squared() {
             lacunarity: 2.0,
             gain: 0.5,
             seed: 3,
+            evolution: 0.0,
         }),
     ];
     let direct = CompiledField::compile(&FieldSettings {

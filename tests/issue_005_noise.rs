@@ -108,6 +108,7 @@ fn ramped_curl_noise_with_an_updraft_flows_around_the_ball_and_has_no_divergence
             lacunarity: 2.0,
             gain: 0.5,
             seed: 9,
+            evolution: 0.0,
         })],
         ..Default::default()
     });
@@ -177,4 +178,82 @@ fn fourier_noise_from_a_preset_is_periodic_and_zero_mean() {
     // Zero mean: the sample mean of a unit-RMS field over n points has a standard error of
     // about 0.8 / sqrt(n / correlated samples); 0.05 is far outside that.
     assert!(mean.length() < 0.05, "mean {mean}");
+}
+
+/// Perlin noise with `evolution` (4D noise, `w = evolution t`) changes smoothly in time and
+/// forgets itself over many lattice units of `w`; without it the field is frozen. Through the
+/// compiled field, as the Advect stage evaluates it.
+#[test]
+fn evolving_perlin_noise_is_smooth_in_time_and_decorrelates() {
+    let perlin = |evolution: f32| {
+        CompiledField::compile(&FieldSettings {
+            velocity: vec![FieldTerm::Perlin(PerlinSettings {
+                amplitude: 1.0,
+                frequency: 0.8,
+                octaves: 2,
+                lacunarity: 2.0,
+                gain: 0.5,
+                seed: 11,
+                evolution,
+            })],
+            ..Default::default()
+        })
+    };
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(12);
+    let points: Vec<Vec3> = (0..4000)
+        .map(|_| {
+            Vec3::new(
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+            )
+        })
+        .collect();
+    // Frozen: the same bits at every time.
+    let frozen = perlin(0.0);
+    assert!(!frozen.terms_vary());
+    for &x in &points[..200] {
+        assert_eq!(frozen.velocity(x, 0.0), frozen.velocity(x, 37.5));
+    }
+    // Evolving: differentiable in time, so the change over h halves with h (first order in h:
+    // ratio 2 up to O(h), here within 5%).
+    let evolving = perlin(0.5);
+    assert!(
+        evolving.terms_vary(),
+        "an evolving field is re-baked when baked"
+    );
+    let t = 3.0;
+    let change = |h: f64| -> f64 {
+        points
+            .iter()
+            .map(|&x| f64::from((evolving.velocity(x, t + h) - evolving.velocity(x, t)).length()))
+            .sum()
+    };
+    let (c1, c2) = (change(0.02), change(0.01));
+    assert!(c2 > 0.0, "the field must change in time");
+    let ratio = c1 / c2;
+    assert!(
+        (ratio - 2.0).abs() < 0.1,
+        "change ratio {ratio} for h = 0.02 vs 0.01"
+    );
+    // Decorrelated after w has moved 10 lattice units (t = 20 s at 0.5/s): sample correlation
+    // of u_x between the two times below 4 standard errors, 4/sqrt(n).
+    let a: Vec<f64> = points
+        .iter()
+        .map(|&x| f64::from(evolving.velocity(x, t).x))
+        .collect();
+    let b: Vec<f64> = points
+        .iter()
+        .map(|&x| f64::from(evolving.velocity(x, t + 20.0).x))
+        .collect();
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(&b).map(|(a, b)| (a - ma) * (b - mb)).sum();
+    let va: f64 = a.iter().map(|a| (a - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|b| (b - mb).powi(2)).sum();
+    let r = cov / (va * vb).sqrt();
+    assert!(
+        r.abs() < 4.0 / n.sqrt(),
+        "correlation across 10 lattice units of w: {r}"
+    );
 }

@@ -21,6 +21,8 @@ use mote_engine::{
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
+pub mod fields;
+
 /// A benchmark scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Scenario {
@@ -29,6 +31,12 @@ pub enum Scenario {
     Fountain,
     /// The same without the noise field: gravity, drag, symplectic Euler, ground, lifecycle.
     FountainNoiseless,
+    /// The fountain with its Perlin wind replaced by curl-noise wind
+    /// ([`fields::curl_settings`] plus the breeze), evaluated directly 8 points at a time.
+    FountainCurl,
+    /// [`Scenario::FountainCurl`] with the wind baked onto a grid of 64 cells on its longest
+    /// side over the particles' box and 1 m around it.
+    FountainCurlBaked,
     /// Gravity and drag only (no field, no collider), stepped by the given integrator: the
     /// cost of each method, its extra force passes included.
     Drag(Integrator),
@@ -39,14 +47,21 @@ pub enum Scenario {
 
 macro_rules! drag_scenarios {
     ($($i:expr),* $(,)?) => {
-        [Scenario::Fountain, Scenario::FountainNoiseless, $(Scenario::Drag($i),)* Scenario::DragCompensated]
+        [
+            Scenario::Fountain,
+            Scenario::FountainNoiseless,
+            Scenario::FountainCurl,
+            Scenario::FountainCurlBaked,
+            $(Scenario::Drag($i),)*
+            Scenario::DragCompensated,
+        ]
     };
 }
 
 impl Scenario {
-    /// Every scene: the two fountains, then the drag scene for every integrator, then the
+    /// Every scene: the four fountains, then the drag scene for every integrator, then the
     /// compensated drag scene.
-    pub const ALL: [Scenario; 3 + Integrator::ALL.len()] = drag_scenarios!(
+    pub const ALL: [Scenario; 5 + Integrator::ALL.len()] = drag_scenarios!(
         Integrator::ALL[0],
         Integrator::ALL[1],
         Integrator::ALL[2],
@@ -66,6 +81,8 @@ impl Scenario {
         match self {
             Scenario::Fountain => "fountain",
             Scenario::FountainNoiseless => "fountain_noiseless",
+            Scenario::FountainCurl => "fountain_curl",
+            Scenario::FountainCurlBaked => "fountain_curl_baked",
             Scenario::Drag(i) => match i {
                 Integrator::ForwardEuler => "drag_forward_euler",
                 Integrator::SymplecticEuler => "drag_symplectic_euler",
@@ -93,6 +110,23 @@ impl Scenario {
         match self {
             Scenario::Fountain => {}
             Scenario::FountainNoiseless => s.fields.clear(),
+            Scenario::FountainCurl | Scenario::FountainCurlBaked => {
+                let wind = &mut s.fields[0];
+                wind.velocity = vec![
+                    mote_engine::fields::FieldTerm::Constant(Vec3::new(0.6, 0.0, 0.0)),
+                    mote_engine::fields::FieldTerm::CurlNoise(fields::curl_settings()),
+                ];
+                if self == Scenario::FountainCurlBaked {
+                    wind.sampling =
+                        mote_engine::fields::Sampling::Baked(mote_engine::fields::BakeSettings {
+                            // The box with 1 m to spare: the particles move out of it.
+                            min: fields::BOX_MIN - Vec3::new(1.0, 0.5, 1.0),
+                            max: fields::BOX_MAX + Vec3::ONE,
+                            resolution: 64,
+                            refresh: None,
+                        });
+                }
+            }
             Scenario::Drag(integrator) => {
                 s.fields.clear();
                 s.colliders.clear();

@@ -54,8 +54,9 @@ enum Command {
         /// Timed steps per measurement (after 2 warm-up steps).
         #[arg(long, default_value_t = 10)]
         steps: usize,
-        /// Only this scene (`fountain`, `fountain_noiseless`, `drag_<method>` such as
-        /// `drag_backward_euler`, `drag_compensated`). Default: every scene.
+        /// Only this scene (`fountain`, `fountain_noiseless`, `fountain_curl`,
+        /// `fountain_curl_baked`, `drag_<method>` such as `drag_backward_euler`,
+        /// `drag_compensated`). Default: every scene.
         #[arg(long)]
         scenario: Option<String>,
         /// Instead, time one step of an N x N spring grid (K/m ~ 1e6 1/s^2, dt = 1/60 s) with
@@ -70,6 +71,14 @@ enum Command {
         /// min(--steps, 3) steps (each takes about a second on 2 cores).
         #[arg(long, conflicts_with_all = ["grid", "scenario", "particles"])]
         forces: bool,
+        /// Instead, time the Advect stage alone with one kinematic field (Euler scheme: one
+        /// evaluation per particle per step): direct Perlin noise (the noise crate), direct
+        /// curl noise (8-wide), and curl noise baked at 32, 64 and 128 cells, each at random
+        /// and at sorted particle order, on one thread and on all, beside the bare
+        /// point-by-point kernel; then the whole fountain pipeline with curl-noise wind,
+        /// direct and baked. --particles sets the count (default 1000000).
+        #[arg(long, conflicts_with_all = ["grid", "scenario", "forces"])]
+        fields: bool,
         /// With --forces: `small` shrinks every size (20 x 20 cloth, 200 and 2000 particles)
         /// for quick checks and tests; `full` (the default) is the benchmark.
         #[arg(long, value_enum, default_value_t = ForcesScale::Full, hide = true, requires = "forces")]
@@ -136,8 +145,10 @@ fn main() -> ExitCode {
             grid,
             forces,
             forces_scale,
+            fields,
         } => match grid {
             _ if forces => bench_forces(json, steps, forces_scale),
+            _ if fields => bench_fields(json, particles, steps),
             Some(side) => bench_grid(json, side as usize, steps),
             None => bench(json, particles, steps, scenario.as_deref()),
         },
@@ -473,6 +484,61 @@ fn bench_forces(json: bool, steps: usize, scale: ForcesScale) -> ExitCode {
         gravity[0].ms_per_step / gravity[1].ms_per_step,
         gravity[0].kernel_ms / gravity[1].kernel_ms
     );
+    ExitCode::SUCCESS
+}
+
+/// `mote bench --fields`: the Advect stage per field kind and particle order, then the
+/// fountain pipeline with curl-noise wind.
+fn bench_fields(json: bool, particles: Vec<usize>, steps: usize) -> ExitCode {
+    use mote_bench::fields::{FieldKind, Order, measure_field};
+    let counts = if particles.is_empty() {
+        vec![1_000_000]
+    } else {
+        particles
+    };
+    let steps = steps.max(1);
+    if !json {
+        println!(
+            "{:<16} {:>7} {:>10} {:>7} {:>13} {:>13} {:>7}",
+            "field", "order", "particles", "threads", "stage ns/p/s", "kernel ns/p", "ratio"
+        );
+    }
+    for &n in &counts {
+        for kind in FieldKind::ALL {
+            for order in [Order::Random, Order::Sorted] {
+                for parallel in [false, true] {
+                    let r = measure_field(kind, n.max(1), order, parallel, steps);
+                    if json {
+                        if let Err(e) = print_json_line(&r) {
+                            eprintln!("error: {e}");
+                            return ExitCode::FAILURE;
+                        }
+                    } else {
+                        println!(
+                            "{:<16} {:>7} {:>10} {:>7} {:>13.2} {:>13.2} {:>7.2}",
+                            r.field,
+                            r.order,
+                            r.particles,
+                            r.threads,
+                            r.stage_ns_per_particle,
+                            r.kernel_ns_per_particle,
+                            r.ratio
+                        );
+                    }
+                }
+            }
+        }
+    }
+    if !json {
+        println!();
+    }
+    let only: Vec<&str> = vec!["fountain_noiseless", "fountain_curl", "fountain_curl_baked"];
+    for name in only {
+        let code = bench(json, counts.clone(), steps, Some(name));
+        if code != ExitCode::SUCCESS {
+            return code;
+        }
+    }
     ExitCode::SUCCESS
 }
 

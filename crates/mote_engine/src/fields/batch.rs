@@ -52,7 +52,7 @@ impl CompiledField {
         }
         for n in &self.noise {
             for (o, &x) in out.iter_mut().zip(xs) {
-                *o += n.sample(x);
+                *o += n.sample(x, t);
             }
         }
         for n in &self.fourier {
@@ -262,6 +262,7 @@ mod tests {
             lacunarity: 2.0,
             gain: 0.5,
             seed: 4,
+            evolution: 0.25,
         });
         let kinematic = FieldCoupling::Kinematic {
             scheme: AdvectionScheme::Rk4,

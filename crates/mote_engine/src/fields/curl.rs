@@ -199,14 +199,17 @@ impl CurlNoise {
     fn psi(&self, x: Vec3, t: f32) -> [(f32, Vec3); 3] {
         let p = x * self.frequency;
         let w = self.evolution * t;
-        std::array::from_fn(|i| {
+        // Written out per component (not `array::from_fn`, which the compiler left out of
+        // line, costing a round trip through memory per component).
+        let component = |i: usize| {
             let q = p + Vec3::from_array(COMPONENT_OFFSETS[i]);
             if self.evolution > 0.0 {
                 self.fbm.sample4(&self.noise[i], q, w)
             } else {
                 self.fbm.sample(&self.noise[i], q)
             }
-        })
+        };
+        [component(0), component(1), component(2)]
     }
 
     /// Velocity `u(x, t) = s curl_p psi` (m/s) at `x` (m), time `t` (s), from the analytic
@@ -225,7 +228,7 @@ impl CurlNoise {
     pub fn velocity_x8(&self, x: [f32x8; 3], t: f32) -> [f32x8; 3] {
         let f = f32x8::splat(self.frequency);
         let w = f32x8::splat(self.evolution * t);
-        let g: [[f32x8; 3]; 3] = std::array::from_fn(|i| {
+        let component = |i: usize| {
             let o = COMPONENT_OFFSETS[i];
             let q = [
                 x[0] * f + f32x8::splat(o[0]),
@@ -237,7 +240,8 @@ impl CurlNoise {
             } else {
                 self.fbm.sample_x8(&self.noise[i], q[0], q[1], q[2]).1
             }
-        });
+        };
+        let g: [[f32x8; 3]; 3] = [component(0), component(1), component(2)];
         let s = f32x8::splat(self.scale);
         let u = self.flow;
         [

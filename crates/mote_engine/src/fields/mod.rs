@@ -281,10 +281,12 @@ impl CompiledField {
         true
     }
 
-    /// Whether the terms themselves (not the strength) change over time (evolving curl noise).
+    /// Whether the terms themselves (not the strength) change over time (evolving curl or
+    /// Perlin noise).
     #[must_use]
     pub fn terms_vary(&self) -> bool {
         self.curl.iter().any(curl::CurlNoise::evolves)
+            || self.noise.iter().any(PerlinVector::evolves)
     }
 
     /// The baked grid, if the field is baked.
@@ -329,7 +331,7 @@ impl CompiledField {
                 _ => Vec3::ZERO,
             };
         }
-        let u = self.noise.iter().fold(u, |u, n| u + n.sample(x));
+        let u = self.noise.iter().fold(u, |u, n| u + n.sample(x, t));
         let u = self.fourier.iter().fold(u, |u, n| u + n.velocity(x));
         let t = t as f32;
         self.curl.iter().fold(u, |u, c| {

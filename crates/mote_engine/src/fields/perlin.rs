@@ -35,6 +35,11 @@ pub struct PerlinSettings {
     /// Noise seed. Default 0.
     #[serde(default)]
     pub seed: u32,
+    /// Rate of the 4th noise coordinate `w = evolution t` (1/s, in lattice units of the first
+    /// octave), finite, >= 0: the field changes over about `1/evolution` s (4D Perlin noise).
+    /// Default 0: a frozen (3D) field.
+    #[serde(default)]
+    pub evolution: f32,
 }
 
 pub(crate) fn one() -> u32 {
@@ -58,6 +63,7 @@ impl PerlinSettings {
             (self.amplitude, self.frequency),
             (self.octaves, self.lacunarity, self.gain),
         );
+        v.non_negative("evolution", self.evolution.into());
     }
 }
 
@@ -102,6 +108,7 @@ fn component_seed(seed: u32, component: u32) -> u32 {
 pub struct PerlinVector {
     amplitude: f64,
     frequency: f64,
+    evolution: f64,
     components: [Fbm<Perlin>; 3],
 }
 
@@ -119,21 +126,36 @@ impl PerlinVector {
         Self {
             amplitude: s.amplitude.into(),
             frequency: s.frequency.into(),
+            evolution: s.evolution.into(),
             components: [make(0), make(1), make(2)],
         }
     }
 
-    /// The noise velocity at `x` (m/s).
+    /// Whether the field changes over time (`evolution > 0`).
+    #[must_use]
+    pub fn evolves(&self) -> bool {
+        self.evolution > 0.0
+    }
+
+    /// The noise velocity at `x` (m/s) and time `t` (s): `a F_k(f x + o_k)` per component `k`
+    /// (3D fBm), or `a F_k(f x + o_k, evolution t)` (4D fBm) when the field evolves.
     #[must_use]
     #[inline]
-    pub fn sample(&self, x: Vec3) -> Vec3 {
+    pub fn sample(&self, x: Vec3, t: f64) -> Vec3 {
         let p = [f64::from(x.x), f64::from(x.y), f64::from(x.z)];
         let a = self.amplitude;
+        // The fBm scales every coordinate by the frequency: w in world units is w / f.
+        let w = self.evolution * t / self.frequency;
         let sample = |k: usize| {
             // The offset is in lattice units of the first octave.
             let o = COMPONENT_OFFSETS[k].map(|c| c / self.frequency);
             let q = [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
-            (a * self.components[k].get(q)) as f32
+            let n = if self.evolution > 0.0 {
+                self.components[k].get([q[0], q[1], q[2], w])
+            } else {
+                self.components[k].get(q)
+            };
+            (a * n) as f32
         };
         Vec3::new(sample(0), sample(1), sample(2))
     }
