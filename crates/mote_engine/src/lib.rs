@@ -36,7 +36,9 @@ pub mod snapshot;
 pub mod step;
 pub mod validate;
 
-pub use collide::{ColliderSettings, Material, PlaneSettings};
+pub use collide::{
+    BoxSettings, CapsuleSettings, ColliderSettings, Material, PlaneSettings, SphereSettings,
+};
 pub use components::{
     Age, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position,
     PreviousPosition, Velocity,

@@ -1,24 +1,32 @@
-//! Collide stage: interference detection against the effect's colliders and the collision
+//! Collide stage: interference detection against the effect's colliders (planes, then
+//! spheres, boxes and capsules: [`ColliderSettings`], geometry in [`shapes`]) and the collision
 //! response, by the notes' numerical implementation 1:
 //!
 //! 1. the integrator has produced the candidate `x(t + dt)` (and saved `x(t)`);
-//! 2. if `x(t + dt)` is inside a collider (`phi < 0`), take the normal `n` there;
+//! 2. if `x(t + dt)` is inside a collider (`phi < 0`), take the normal `n` there (for
+//!    spheres, boxes and capsules: where the step's segment entered, see `entry_point`);
 //! 3. apply the response formulas ([`collision_response`]: restitution, dry friction) to the
 //!    step's average velocity `v = (x(t + dt) - x(t)) / dt`;
 //! 4. replay `x(t + dt) = x(t) + dt v'`.
 //!
 //! The stored velocity gets the same change `v' - v` (for symplectic Euler it equals the
 //! average velocity; for forward Euler it does not). If the replayed position is still inside
-//! (the particle started inside), it is projected onto the surface, so after this stage no
-//! particle is inside a collider. Interference detection works while `v dt < w / 2` for an
-//! obstacle of width `w`: fine for the ground, thick objects and slow particles. Its error is
-//! O(dt): particles bounce from slightly off the surface.
+//! (the particle started inside, or a curved surface was crossed), it is moved to the
+//! closest surface point, so after this stage no particle is inside a collider (colliders that
+//! overlap are resolved one after another; a push out of one may end inside the next).
+//! Interference detection works while `v dt < w / 2` for an obstacle of width `w`: fine for the
+//! ground, thick objects and slow particles. Its error is O(dt): particles bounce from slightly
+//! off the surface.
 
 mod plane;
 mod response;
+pub mod shapes;
+mod solids;
+pub mod toi;
 
 pub use plane::{Plane, PlaneSettings};
 pub use response::{Material, collision_response, dry_friction};
+pub use solids::{BoxSettings, CapsuleSettings, Solid, SphereSettings};
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
@@ -36,6 +44,12 @@ use crate::validate::Validator;
 pub enum ColliderSettings {
     /// An infinite plane (default: the ground `y = 0`).
     Plane(PlaneSettings),
+    /// A sphere, solid or hollow (a container).
+    Sphere(SphereSettings),
+    /// A box, axis-aligned or oriented.
+    Box(BoxSettings),
+    /// A capsule (a segment with a radius).
+    Capsule(CapsuleSettings),
 }
 
 impl ColliderSettings {
@@ -43,6 +57,9 @@ impl ColliderSettings {
     pub fn validate(&self, v: &mut Validator) {
         match self {
             ColliderSettings::Plane(p) => p.validate(v),
+            ColliderSettings::Sphere(s) => s.validate(v),
+            ColliderSettings::Box(b) => b.validate(v),
+            ColliderSettings::Capsule(c) => c.validate(v),
         }
     }
 }
@@ -50,8 +67,10 @@ impl ColliderSettings {
 /// An effect's colliders, ready for the per-particle loop.
 #[derive(Clone, Debug, Default)]
 pub struct CompiledColliders {
-    /// Planes, resolved in order.
+    /// Planes, resolved first, in order.
     pub planes: Vec<Plane>,
+    /// Bounded colliders (spheres, boxes, capsules), resolved after the planes, in order.
+    pub solids: Vec<Solid>,
 }
 
 impl CompiledColliders {
@@ -62,6 +81,18 @@ impl CompiledColliders {
         for c in colliders {
             match c {
                 ColliderSettings::Plane(p) => out.planes.push(Plane::new(p)),
+                ColliderSettings::Sphere(s) => out.solids.push(Solid {
+                    shape: s.shape(),
+                    material: s.material,
+                }),
+                ColliderSettings::Box(b) => out.solids.push(Solid {
+                    shape: b.shape(),
+                    material: b.material,
+                }),
+                ColliderSettings::Capsule(c) => out.solids.push(Solid {
+                    shape: c.shape(),
+                    material: c.material,
+                }),
             }
         }
         out
@@ -70,7 +101,7 @@ impl CompiledColliders {
     /// Whether there is nothing to collide with.
     #[must_use]
     pub fn is_empty(&self) -> bool {
-        self.planes.is_empty()
+        self.planes.is_empty() && self.solids.is_empty()
     }
 
     /// Numerical implementation 1 for one particle over a step of `dt` (s) from `x0`; updates
@@ -112,8 +143,58 @@ impl CompiledColliders {
                 *x -= phi * n;
             }
         }
+        for solid in &self.solids {
+            if solid.shape.signed_distance(*x) >= 0.0 {
+                continue;
+            }
+            hit = true;
+            let n = solid.shape.normal(entry_point(&solid.shape, x0, *x));
+            let avg = (*x - x0) / dt;
+            let after = collision_response(avg, n, &solid.material);
+            if velocity_is_average {
+                *v = after;
+            } else {
+                *v += after - avg;
+            }
+            *x = x0 + dt * after;
+            if solid.shape.signed_distance(*x) < 0.0 {
+                // Started inside, or the replay ended inside a curved surface: the closest
+                // surface point.
+                *x = solid.shape.project(*x);
+            }
+        }
         hit
     }
+}
+
+/// Halvings of the step's segment when looking for where it entered a solid: the crossing is
+/// then located to `|x - x0| / 2^16` (about 1 um for a 6 cm step).
+const ENTRY_HALVINGS: u32 = 16;
+
+/// Where the segment from `x0` (outside, `phi >= 0`) to `x` (inside) crosses the surface of
+/// `shape`, by bisection on `phi`; `x` itself when `x0` is not outside (the particle started
+/// inside).
+///
+/// Why not the normal at `x` itself, as the notes' implementation 1 says: for a box, the
+/// normal at an inside point is that of the face of least penetration, and a fast particle
+/// landing near an edge is nearer the side face than the face it came through, so it would be
+/// turned sideways and pushed into a neighbouring collider (sparks falling onto a stair would
+/// slip into the gap between two steps). The normal where the path entered is the right one;
+/// for planes it is the same normal, for curved surfaces it differs from the notes' by O(dt).
+fn entry_point(shape: &shapes::Shape, x0: Vec3, x: Vec3) -> Vec3 {
+    if shape.signed_distance(x0) < 0.0 {
+        return x;
+    }
+    let (mut outside, mut inside) = (x0, x);
+    for _ in 0..ENTRY_HALVINGS {
+        let mid = 0.5 * (outside + inside);
+        if shape.signed_distance(mid) < 0.0 {
+            inside = mid;
+        } else {
+            outside = mid;
+        }
+    }
+    inside
 }
 
 /// Collide stage, built-in part. Reads previous position; writes position and velocity.

@@ -150,8 +150,8 @@ pub struct FieldSettings {
     /// part is 0 on the surface and the field stays divergence-free). Default none.
     #[serde(default)]
     pub ramps: Vec<curl::Ramp>,
-    /// Also ramp the curl noise within this distance (m) of each of the effect's colliders.
-    /// Default none.
+    /// Also ramp the curl noise within this distance (m) of each of the effect's planes and
+    /// solid spheres (boxes, capsules and hollow spheres have no ramp shape yet). Default none.
     #[serde(default)]
     pub collider_ramp: Option<f32>,
 }
@@ -256,6 +256,17 @@ impl CompiledField {
                     },
                     length,
                 }),
+                ColliderSettings::Sphere(s) if !s.hollow => self.ramps.push(curl::Ramp {
+                    shape: curl::RampShape::Sphere {
+                        center: s.center,
+                        radius: s.radius,
+                    },
+                    length,
+                }),
+                // No ramp shape for the others yet: the flow is not bent around them.
+                ColliderSettings::Sphere(_)
+                | ColliderSettings::Box(_)
+                | ColliderSettings::Capsule(_) => {}
             }
         }
         self.bake(s);
