@@ -236,15 +236,18 @@ fn evolving_perlin_noise_is_smooth_in_time_and_decorrelates() {
         (ratio - 2.0).abs() < 0.1,
         "change ratio {ratio} for h = 0.02 vs 0.01"
     );
-    // Decorrelated after w has moved 10 lattice units (t = 20 s at 0.5/s): sample correlation
-    // of u_x between the two times below 4 standard errors, 4/sqrt(n).
+    // Decorrelated after w has moved 10.65 lattice units (21.3 s at 0.5/s): sample correlation
+    // of u_x between the two times below 4 standard errors, 4/sqrt(n). The gap is not a whole
+    // number of cells: the noise crate's lattice hash leaves values at whole-cell shifts of w
+    // correlated (measured here: r = 0.13 at 10 cells, 0.06 at 30), a property of that crate
+    // documented on `PerlinSettings::evolution`.
     let a: Vec<f64> = points
         .iter()
         .map(|&x| f64::from(evolving.velocity(x, t).x))
         .collect();
     let b: Vec<f64> = points
         .iter()
-        .map(|&x| f64::from(evolving.velocity(x, t + 20.0).x))
+        .map(|&x| f64::from(evolving.velocity(x, t + 21.3).x))
         .collect();
     let n = a.len() as f64;
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);

@@ -37,7 +37,9 @@ pub struct PerlinSettings {
     pub seed: u32,
     /// Rate of the 4th noise coordinate `w = evolution t` (1/s, in lattice units of the first
     /// octave), finite, >= 0: the field changes over about `1/evolution` s (4D Perlin noise).
-    /// Default 0: a frozen (3D) field.
+    /// Default 0: a frozen (3D) field. The `noise` crate's lattice hash leaves values a whole
+    /// number of cells apart in `w` somewhat correlated (measured r = 0.13 at 10 cells, 0.06 at
+    /// 30; about 0 in between), so the field does not fully forget itself at those shifts.
     #[serde(default)]
     pub evolution: f32,
 }
