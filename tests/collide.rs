@@ -37,6 +37,7 @@ fn plane(normal: Vec3, offset: f32, restitution: f32, friction: f32) -> Collider
         material: Material {
             restitution,
             friction,
+            ..Material::default()
         },
     })
 }
@@ -678,6 +679,7 @@ fn response_kernels_match_formulas() {
         let material = Material {
             restitution: eps,
             friction: mu,
+            ..Material::default()
         };
         let got = mote::collide::collision_response(v, n, &material);
         let want = respond(d(v), d(n), f64::from(eps), f64::from(mu));

@@ -26,6 +26,7 @@ fn material(restitution: f32, friction: f32) -> Material {
     Material {
         restitution,
         friction,
+        ..Material::default()
     }
 }
 

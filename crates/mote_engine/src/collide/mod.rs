@@ -25,7 +25,9 @@ mod solids;
 pub mod toi;
 
 pub use plane::{Plane, PlaneSettings};
-pub use response::{Material, collision_response, dry_friction};
+pub use response::{
+    Material, collision_response, dry_friction, dry_friction_static_kinetic, wet_friction,
+};
 pub use solids::{BoxSettings, CapsuleSettings, Solid, SphereSettings};
 
 use bevy_ecs::prelude::*;

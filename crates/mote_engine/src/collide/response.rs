@@ -1,5 +1,5 @@
 //! Collision response under the impulse assumption: restitution in the normal direction, dry
-//! (Coulomb) friction in the tangent plane.
+//! (Coulomb, static and kinetic) and wet friction in the tangent plane.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -14,10 +14,18 @@ pub struct Material {
     /// Default 0.5.
     #[serde(default = "half")]
     pub restitution: f32,
-    /// Dry (Coulomb) friction coefficient `mu` >= 0 (static = kinetic under the impulse
-    /// assumption). Default 0.
+    /// Kinetic dry (Coulomb) friction coefficient `mu_k` >= 0 (dimensionless). Default 0.
     #[serde(default)]
     pub friction: f32,
+    /// Static dry friction coefficient `mu_s` >= `friction` (dimensionless). Default `None`:
+    /// equal to `friction`.
+    #[serde(default)]
+    pub static_friction: Option<f32>,
+    /// Wet friction coefficient `D` >= 0 (s/m), the notes' `F_T = -D |F_N| vT`: under the
+    /// impulse assumption each collision multiplies the tangential velocity by
+    /// `exp(-D |dvN|)`. Default 0.
+    #[serde(default)]
+    pub wet_friction: f32,
 }
 
 fn half() -> f32 {
@@ -29,15 +37,37 @@ impl Default for Material {
         Self {
             restitution: 0.5,
             friction: 0.0,
+            static_friction: None,
+            wet_friction: 0.0,
         }
     }
 }
 
 impl Material {
-    /// Checks restitution in [0, 1] and friction >= 0.
+    /// Checks restitution in [0, 1], friction >= 0, static friction >= friction and wet
+    /// friction >= 0.
     pub fn validate(&self, v: &mut Validator) {
         v.in_range("restitution", self.restitution.into(), 0.0, 1.0);
         v.non_negative("friction", self.friction.into());
+        if let Some(mu_s) = self.static_friction {
+            v.non_negative("static_friction", mu_s.into());
+            if mu_s < self.friction {
+                v.fail(
+                    "static_friction",
+                    format!(
+                        "static friction must be at least the kinetic friction {} (got {mu_s})",
+                        self.friction
+                    ),
+                );
+            }
+        }
+        v.non_negative("wet_friction", self.wet_friction.into());
+    }
+
+    /// The static friction coefficient `mu_s` (`friction` unless set).
+    #[must_use]
+    pub fn static_coefficient(&self) -> f32 {
+        self.static_friction.unwrap_or(self.friction)
     }
 }
 
@@ -59,9 +89,35 @@ pub fn dry_friction(vt: Vec3, mu: f32, dvn: f32) -> Vec3 {
     }
 }
 
+/// Dry collision friction with distinct static and kinetic coefficients:
+///
+/// `vT' = 0` when `|vT| <= mu_s |dvN|` (static), else `vT' = max(0, 1 - mu_k |dvN| / |vT|) vT`
+///
+/// (kinetic: reduced in magnitude by `mu_k |dvN|`, never reversed). With `mu_s = mu_k` it is
+/// [`dry_friction`].
+#[must_use]
+#[inline]
+pub fn dry_friction_static_kinetic(vt: Vec3, mu_s: f32, mu_k: f32, dvn: f32) -> Vec3 {
+    let speed = vt.length();
+    if speed <= mu_s * dvn.abs() {
+        Vec3::ZERO
+    } else {
+        dry_friction(vt, mu_k, dvn)
+    }
+}
+
+/// Wet collision friction, the notes' exponential form: `vT' = exp(-D |dvN|) vT` (monotone:
+/// never reversed, unlike the first-order `(1 - D |dvN|) vT`).
+#[must_use]
+#[inline]
+pub fn wet_friction(vt: Vec3, d: f32, dvn: f32) -> Vec3 {
+    (-d * dvn.abs()).exp() * vt
+}
+
 /// Response of a velocity `v` (relative to the surface) hitting a surface of outward unit
-/// normal `n`: when approaching (`vN = v.n < 0`), `vN' = -eps vN` with `dvN = (1 + eps)|vN|`
-/// and [`dry_friction`] on `vT = v - vN n`. A separating velocity is returned unchanged.
+/// normal `n`: when approaching (`vN = v.n < 0`), `vN' = -eps vN` with `dvN = (1 + eps)|vN|`,
+/// and on `vT = v - vN n` [`dry_friction_static_kinetic`] then [`wet_friction`]. A separating
+/// velocity is returned unchanged.
 #[must_use]
 #[inline]
 pub fn collision_response(v: Vec3, n: Vec3, material: &Material) -> Vec3 {
@@ -71,5 +127,10 @@ pub fn collision_response(v: Vec3, n: Vec3, material: &Material) -> Vec3 {
     }
     let vt = v - vn * n;
     let dvn = (1.0 + material.restitution) * -vn;
-    dry_friction(vt, material.friction, dvn) - material.restitution * vn * n
+    let mut vt =
+        dry_friction_static_kinetic(vt, material.static_coefficient(), material.friction, dvn);
+    if material.wet_friction > 0.0 {
+        vt = wet_friction(vt, material.wet_friction, dvn);
+    }
+    vt - material.restitution * vn * n
 }
