@@ -83,18 +83,11 @@ impl CompiledColliders {
         for c in colliders {
             match c {
                 ColliderSettings::Plane(p) => out.planes.push(Plane::new(p)),
-                ColliderSettings::Sphere(s) => out.solids.push(Solid {
-                    shape: s.shape(),
-                    material: s.material,
-                }),
-                ColliderSettings::Box(b) => out.solids.push(Solid {
-                    shape: b.shape(),
-                    material: b.material,
-                }),
-                ColliderSettings::Capsule(c) => out.solids.push(Solid {
-                    shape: c.shape(),
-                    material: c.material,
-                }),
+                ColliderSettings::Sphere(s) => out.solids.push(Solid::new(s.shape(), s.material)),
+                ColliderSettings::Box(b) => out.solids.push(Solid::new(b.shape(), b.material)),
+                ColliderSettings::Capsule(c) => {
+                    out.solids.push(Solid::new(c.shape(), c.material));
+                }
             }
         }
         out
@@ -126,20 +119,12 @@ impl CompiledColliders {
     ) -> bool {
         let mut hit = false;
         for plane in &self.planes {
-            let phi = plane.signed_distance(*x);
-            if phi >= 0.0 {
+            if plane.signed_distance(*x) >= 0.0 {
                 continue;
             }
             hit = true;
             let n = plane.normal;
-            let avg = (*x - x0) / dt;
-            let after = collision_response(avg, n, &plane.material);
-            if velocity_is_average {
-                *v = after;
-            } else {
-                *v += after - avg;
-            }
-            *x = x0 + dt * after;
+            replay(x0, x, v, dt, n, &plane.material, velocity_is_average);
             let phi = plane.signed_distance(*x);
             if phi < 0.0 {
                 *x -= phi * n;
@@ -151,14 +136,7 @@ impl CompiledColliders {
             }
             hit = true;
             let n = solid.shape.normal(entry_point(&solid.shape, x0, *x));
-            let avg = (*x - x0) / dt;
-            let after = collision_response(avg, n, &solid.material);
-            if velocity_is_average {
-                *v = after;
-            } else {
-                *v += after - avg;
-            }
-            *x = x0 + dt * after;
+            replay(x0, x, v, dt, n, &solid.material, velocity_is_average);
             if solid.shape.signed_distance(*x) < 0.0 {
                 // Started inside, or the replay ended inside a curved surface: the closest
                 // surface point.
@@ -167,6 +145,29 @@ impl CompiledColliders {
         }
         hit
     }
+}
+
+/// Steps 3 and 4 of implementation 1 for one collider of normal `n`: responds on the step's
+/// average velocity `(x - x0) / dt`, gives the stored velocity the responded average (or its
+/// change, see [`CompiledColliders::resolve`]) and replays `x = x0 + dt v'`.
+#[inline]
+fn replay(
+    x0: Vec3,
+    x: &mut Vec3,
+    v: &mut Vec3,
+    dt: f32,
+    n: Vec3,
+    material: &Material,
+    velocity_is_average: bool,
+) {
+    let avg = (*x - x0) / dt;
+    let after = collision_response(avg, n, material);
+    if velocity_is_average {
+        *v = after;
+    } else {
+        *v += after - avg;
+    }
+    *x = x0 + dt * after;
 }
 
 /// Halvings of the step's segment when looking for where it entered a solid: the crossing is

@@ -135,3 +135,11 @@ pub struct Solid {
     /// Surface material.
     pub material: Material,
 }
+
+impl Solid {
+    /// A solid of `shape` and `material`.
+    #[must_use]
+    pub fn new(shape: Shape, material: Material) -> Self {
+        Self { shape, material }
+    }
+}

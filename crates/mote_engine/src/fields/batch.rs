@@ -22,14 +22,6 @@ use crate::forces::drag_force;
 /// (a few KiB) and in L1.
 pub const BATCH: usize = 64;
 
-/// Adds `scale * u` to `out` lane by lane.
-#[inline]
-fn add_scaled(out: &mut [Vec3], u: &[Vec3], scale: f32) {
-    for (o, u) in out.iter_mut().zip(u) {
-        *o += scale * *u;
-    }
-}
-
 impl CompiledField {
     /// [`direct_terms`](Self::direct_terms) at every point of `xs` (at most [`BATCH`]),
     /// written to `out`.
@@ -105,24 +97,19 @@ impl CompiledField {
         }
     }
 
-    /// [`velocity`](Self::velocity) at every point of `xs` (at most [`BATCH`]), added to
-    /// `out`, times `scale`.
-    fn add_velocity_batch(&self, xs: &[Vec3], t: f64, scale: f32, out: &mut [Vec3]) {
-        let s = self.strength.at(t) * scale;
+    /// `s(t)` times the terms at every point of `xs` (at most [`BATCH`]), written to `out`
+    /// (m/s): [`velocity`](Self::velocity) without the region, which the callers apply once
+    /// each, as they use it. Zero without evaluating the terms when `s(t) = 0`.
+    fn strength_terms_batch(&self, xs: &[Vec3], t: f64, out: &mut [Vec3]) {
+        let s = self.strength.at(t);
         if s == 0.0 {
+            out.fill(Vec3::ZERO);
             return;
         }
-        let mut u = [Vec3::ZERO; BATCH];
-        let u = &mut u[..xs.len()];
-        self.terms_batch(xs, t, u);
-        if let Some(region) = &self.region {
-            for (u, &x) in u.iter_mut().zip(xs) {
-                if !region.contains(x) {
-                    *u = Vec3::ZERO;
-                }
-            }
+        self.terms_batch(xs, t, out);
+        for u in out.iter_mut() {
+            *u *= s;
         }
-        add_scaled(out, u, s);
     }
 }
 
@@ -131,9 +118,16 @@ impl CompiledFields {
     pub fn flow_batch(&self, xs: &[Vec3], t: f64, out: &mut [Vec3]) {
         debug_assert!(xs.len() <= BATCH && out.len() == xs.len());
         out.fill(Vec3::ZERO);
+        let mut u = [Vec3::ZERO; BATCH];
+        let u = &mut u[..xs.len()];
         for f in &self.fields {
             if matches!(f.coupling, FieldCoupling::Kinematic { .. }) {
-                f.add_velocity_batch(xs, t, 1.0, out);
+                f.strength_terms_batch(xs, t, u);
+                for ((o, u), &x) in out.iter_mut().zip(u.iter()).zip(xs) {
+                    if f.covers(x) {
+                        *o += *u;
+                    }
+                }
             }
         }
     }
@@ -214,7 +208,7 @@ impl CompiledFields {
             };
             let mut u = [Vec3::ZERO; BATCH];
             let u = &mut u[..n];
-            f.add_velocity_batch(xs, t, 1.0, u);
+            f.strength_terms_batch(xs, t, u);
             for (i, o) in out.iter_mut().enumerate() {
                 if f.covers(xs[i]) {
                     *o += drag_force(ss[i] * drag, vs[i], u[i]);

@@ -406,7 +406,8 @@ impl Ramp {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{RngExt, SeedableRng};
+    use crate::fields::test_support::{random_point, rng};
+    use rand::RngExt;
     use rand_pcg::Pcg32;
 
     fn settings(octaves: u32, evolution: f32) -> CurlNoiseSettings {
@@ -420,18 +421,6 @@ mod tests {
             evolution,
             flow: Vec3::ZERO,
         }
-    }
-
-    fn rng(seed: u64) -> Pcg32 {
-        Pcg32::seed_from_u64(seed)
-    }
-
-    fn random_point(r: &mut Pcg32, half: f32) -> Vec3 {
-        Vec3::new(
-            r.random_range(-half..half),
-            r.random_range(-half..half),
-            r.random_range(-half..half),
-        )
     }
 
     fn random_dir(r: &mut Pcg32) -> Vec3 {

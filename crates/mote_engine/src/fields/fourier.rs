@@ -460,6 +460,7 @@ impl FourierNoise {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fields::test_support::{random_point, rng};
 
     fn settings(
         band: (f32, f32),
@@ -475,18 +476,6 @@ mod tests {
             seed,
             divergence_free,
         }
-    }
-
-    fn rng(seed: u64) -> Pcg32 {
-        Pcg32::seed_from_u64(seed)
-    }
-
-    fn random_point(r: &mut Pcg32, half_width: f32) -> Vec3 {
-        Vec3::new(
-            r.random_range(-half_width..half_width),
-            r.random_range(-half_width..half_width),
-            r.random_range(-half_width..half_width),
-        )
     }
 
     /// Signed wave-vector component of FFT index `j`.

@@ -529,19 +529,8 @@ impl Fbm {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fields::test_support::{random_point, rng};
     use rand::RngExt;
-
-    fn rng(seed: u64) -> Pcg32 {
-        Pcg32::seed_from_u64(seed)
-    }
-
-    fn random_point(r: &mut Pcg32, half: f32) -> Vec3 {
-        Vec3::new(
-            r.random_range(-half..half),
-            r.random_range(-half..half),
-            r.random_range(-half..half),
-        )
-    }
 
     // ---- f64 reference: the textbook sum over corners, written independently of `core3`.
 

@@ -37,6 +37,8 @@ pub mod curl;
 pub mod fourier;
 pub mod gradient;
 mod perlin;
+#[cfg(test)]
+mod test_support;
 
 pub use analytic::{ExpansionSettings, Falloff, Region, RotationSettings, Strength};
 pub use baked::{BakeSettings, BakedGrid};
