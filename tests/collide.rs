@@ -34,9 +34,11 @@ fn plane(normal: Vec3, offset: f32, restitution: f32, friction: f32) -> Collider
     ColliderSettings::Plane(PlaneSettings {
         normal,
         offset,
+        // The notes' formulas exactly: no bounce threshold.
         material: Material {
             restitution,
             friction,
+            bounce_threshold: 0.0,
             ..Material::default()
         },
     })
@@ -679,6 +681,7 @@ fn response_kernels_match_formulas() {
         let material = Material {
             restitution: eps,
             friction: mu,
+            bounce_threshold: 0.0,
             ..Material::default()
         };
         let got = mote::collide::collision_response(v, n, &material);

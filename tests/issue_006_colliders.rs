@@ -49,6 +49,7 @@ fn depth(c: &ColliderSettings, x: Vec3) -> f32 {
             c.radius - (x - (c.a + t * ab)).length()
         }
         ColliderSettings::Plane(p) => p.offset - p.normal.normalize().dot(x),
+        ColliderSettings::Heightfield(_) => unreachable!("these scenes have no heightfield"),
     }
 }
 
@@ -178,7 +179,7 @@ fn a_hollow_sphere_keeps_every_particle_inside() {
     let (mut sim, effect) = sim_with(
         EffectSettings {
             forces: vec![ForceSettings::Gravity(GRAVITY)],
-            colliders: vec![container],
+            colliders: vec![container.clone()],
             ..EffectSettings::default()
         },
         1.0 / 60.0,

@@ -79,6 +79,7 @@ fn dry_friction_sticks_below_the_static_limit_and_slides_kinetically_above() {
         friction: 0.3,
         static_friction: Some(0.8),
         wet_friction: 0.0,
+        ..Material::default()
     };
     for speed in [0.5_f32, 2.0, 3.1] {
         let after = bounce(material, Vec3::new(speed, -4.0, 0.0));

@@ -279,6 +279,7 @@ fn fused_step(
     age: &mut [f32],
     lifetime: &[f32],
 ) {
+    let mut scratch = Vec::new();
     for i in 0..position.len() {
         let (x, v, m) = (position[i], velocity[i], mass[i]);
         let force = |x: Vec3, v: Vec3| {
@@ -308,13 +309,21 @@ fn fused_step(
                 s.finish(x, v, xp + cx * a, vp + cv * a, a, dt)
             }
         };
-        params.colliders.resolve(
-            x,
-            &mut nx,
-            &mut nv,
+        let mut step = mote_engine::collide::ParticleStep {
+            x0: x,
+            x: nx,
+            v: nv,
             dt,
-            params.integrator.velocity_is_average(),
+            lag: 0.0,
+            velocity_is_average: params.integrator.velocity_is_average(),
+        };
+        mote_engine::collide::resolve_interference(
+            &[&params.colliders],
+            &mut step,
+            &mut scratch,
+            &mut |_| {},
         );
+        (nx, nv) = (step.x, step.v);
         previous[i] = x;
         position[i] = nx;
         velocity[i] = nv;

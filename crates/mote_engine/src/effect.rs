@@ -10,7 +10,7 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::collide::{ColliderSettings, CompiledColliders};
+use crate::collide::{ColliderSet, ColliderSettings, CollisionSettings, compile_colliders};
 use crate::components::EffectId;
 use crate::emit::EmitterSettings;
 use crate::fields::{CompiledFields, FieldSettings};
@@ -82,6 +82,10 @@ pub struct EffectSettings {
     /// Colliders, resolved in order. Default none.
     #[serde(default)]
     pub colliders: Vec<ColliderSettings>,
+    /// How collisions are detected (interference or continuous, the collision time step),
+    /// and whether they are recorded as events. Default interference.
+    #[serde(default)]
+    pub collision: CollisionSettings,
     /// Ropes, cloths and orbiters, built when the effect first loads. Default none.
     #[serde(default)]
     pub structures: Vec<crate::forces::structures::StructureSettings>,
@@ -113,6 +117,7 @@ impl Default for EffectSettings {
             forces: Vec::new(),
             fields: Vec::new(),
             colliders: Vec::new(),
+            collision: CollisionSettings::default(),
             structures: Vec::new(),
         }
     }
@@ -138,6 +143,7 @@ impl EffectSettings {
         v.each("forces", &self.forces, |v, f| f.validate(v));
         v.each("fields", &self.fields, |v, f| f.validate(v));
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
+        v.field("collision", |v| self.collision.validate(v));
         v.each("structures", &self.structures, |v, s| s.validate(v));
         let mutual = self
             .forces
@@ -502,8 +508,10 @@ pub struct EffectParams {
     pub mutual_gravity: Option<crate::forces::MutualGravitySettings>,
     /// Velocity fields with their noise generators built.
     pub fields: CompiledFields,
-    /// Colliders.
-    pub colliders: CompiledColliders,
+    /// The effect's own colliders.
+    pub colliders: ColliderSet,
+    /// Detection mode, impact cap, collision time step, events.
+    pub collision: CollisionSettings,
 }
 
 impl EffectParams {
@@ -554,7 +562,8 @@ impl EffectParams {
                 })
                 .collect(),
             fields: CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders),
-            colliders: CompiledColliders::compile(&settings.colliders),
+            colliders: compile_colliders(&settings.colliders),
+            collision: settings.collision,
         }
     }
 }

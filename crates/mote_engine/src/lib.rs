@@ -37,7 +37,9 @@ pub mod step;
 pub mod validate;
 
 pub use collide::{
-    BoxSettings, CapsuleSettings, ColliderSettings, Material, PlaneSettings, SphereSettings,
+    BoxSettings, CapsuleSettings, Collider, ColliderId, ColliderMotion, ColliderSettings,
+    CollisionEvent, CollisionEvents, CollisionSettings, Detection, HeightfieldSettings, Heights,
+    Material, OnHit, PlaneSettings, SphereSettings,
 };
 pub use components::{
     Age, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position,

@@ -150,6 +150,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             integrate::convert_staggered_velocities,
             forces::structures::spawn_structures,
             forces::structures::move_pins,
+            collide::move_colliders,
             emit::sync_emitters,
             emit::emit_particles,
         )
@@ -190,10 +191,15 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             .in_set(MoteSystems::Integrate),
     );
 
-    // Collide: planes, restitution and dry friction.
-    // With substeps, the last one then restores the step's start in PreviousPosition.
+    // Collide: collider entities compiled (once per step), then each particle's step against
+    // its effect's and the world's colliders. With substeps, the last one then restores the
+    // step's start in PreviousPosition.
     schedule.add_systems(
-        (collide::collide_particles, integrate::restore_step_start)
+        (
+            collide::update_world_colliders,
+            collide::collide_particles,
+            integrate::restore_step_start,
+        )
             .chain()
             .in_set(MoteSystems::Collide),
     );

@@ -298,6 +298,8 @@ pub fn install_resources(world: &mut World) {
     world.init_resource::<ActiveStages>();
     world.init_resource::<OrphanCount>();
     world.init_resource::<IntegrationPasses>();
+    world.init_resource::<crate::collide::WorldColliders>();
+    world.init_resource::<crate::collide::CollisionEvents>();
     world.init_resource::<PassTallies>();
 }
 

@@ -136,6 +136,8 @@ pub fn plan_step(world: &mut World) -> u32 {
                     n
                 }
             };
+            // Fixed collision time stepping: at least one substep per collision step.
+            let n = n.max(slot.params.collision.collision_steps(dt));
             slot.stats.solver.substeps = n;
             plans[id.index()] = EffectPass {
                 substeps: n,

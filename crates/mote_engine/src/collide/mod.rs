@@ -1,47 +1,79 @@
-//! Collide stage: interference detection against the effect's colliders (planes, then
-//! spheres, boxes and capsules: [`ColliderSettings`], geometry in [`shapes`]) and the collision
-//! response, by the notes' numerical implementation 1:
+//! Collide stage: each particle's step against its effect's colliders (from its preset:
+//! [`ColliderSettings`]) and the collider entities ([`Collider`]), with the response formulas
+//! of the notes (restitution, dry and wet friction under the impulse assumption:
+//! [`collision_response`]). One file per part:
 //!
-//! 1. the integrator has produced the candidate `x(t + dt)` (and saved `x(t)`);
-//! 2. if `x(t + dt)` is inside a collider (`phi < 0`), take the normal `n` there (for
-//!    spheres, boxes and capsules: where the step's segment entered, see `entry_point`);
-//! 3. apply the response formulas ([`collision_response`]: restitution, dry friction) to the
-//!    step's average velocity `v = (x(t + dt) - x(t)) / dt`;
-//! 4. replay `x(t + dt) = x(t) + dt v'`.
+//! | part | file |
+//! |---|---|
+//! | geometry: plane, sphere (solid, hollow), oriented box, capsule, heightfield | [`shapes`] |
+//! | exact times of impact, conservative advancement | [`toi`] |
+//! | materials and the response formulas | `response.rs` |
+//! | preset settings of the shapes | `plane.rs`, `solids.rs` |
+//! | colliders compiled with their broad phase (uniform grid) | `set.rs` |
+//! | interference detection, numerical implementation 1 | `interference.rs` |
+//! | continuous detection: advance to impact, respond, continue | `continuous.rs` |
+//! | collider entities, moving colliders, collision events | `world.rs` |
 //!
-//! The stored velocity gets the same change `v' - v` (for symplectic Euler it equals the
-//! average velocity; for forward Euler it does not). If the replayed position is still inside
-//! (the particle started inside, or a curved surface was crossed), it is moved to the
-//! closest surface point, so after this stage no particle is inside a collider (colliders that
-//! overlap are resolved one after another; a push out of one may end inside the next).
-//! Interference detection works while `v dt < w / 2` for an obstacle of width `w`: fine for the
-//! ground, thick objects and slow particles. Its error is O(dt): particles bounce from slightly
-//! off the surface.
+//! Detection is chosen per effect ([`CollisionSettings::detection`]):
+//! - [`Detection::Interference`] (default): after the candidate position, an inside test and
+//!   the notes' numerical implementation 1 (respond on the step's average velocity, replay
+//!   the position). Works while `v dt < w / 2` for an obstacle of width `w`: a fast particle
+//!   crosses a thin wall between two steps unseen.
+//! - [`Detection::Continuous`]: the trajectory over the step against every collider near it,
+//!   advanced to the earliest exact time of impact, responded, and continued, up to
+//!   [`CollisionSettings::max_impacts`]. No tunnelling.
+//!
+//! Fixed collision time stepping ([`CollisionSettings::dt_collision`]) splits each step into
+//! collision steps no longer than `dt_collision`, each integrated and collided.
+//!
+//! Contact: a collision slower than the material's bounce threshold does not bounce, so a
+//! particle that comes to rest stays on the surface; its friction under the impulse
+//! assumption is Coulomb friction from the normal force (the step's normal impulse is
+//! `m |g . n| dt`): on an incline it sticks when `tan(theta) <= mu_s` and otherwise slides at
+//! `g (sin(theta) - mu_k cos(theta))`.
+//!
+//! After this stage no particle is inside a static collider (a particle left inside is moved
+//! to the closest surface point).
 
+mod continuous;
+mod interference;
 mod plane;
 mod response;
+pub mod set;
 pub mod shapes;
 mod solids;
 pub mod toi;
+mod world;
 
-pub use plane::{Plane, PlaneSettings};
+pub use continuous::{push_out, resolve_continuous};
+pub use interference::{entry_point, resolve_interference};
+pub use plane::PlaneSettings;
 pub use response::{
-    Material, collision_response, dry_friction, dry_friction_static_kinetic, wet_friction,
+    Material, OnHit, collision_response, dry_friction, dry_friction_static_kinetic, wet_friction,
 };
-pub use solids::{BoxSettings, CapsuleSettings, Solid, SphereSettings};
+pub use set::{ColliderId, ColliderSet, CompiledCollider};
+pub use solids::{
+    BoxSettings, CapsuleSettings, HeightfieldSettings, Heights, MAX_HEIGHTFIELD_CELLS,
+    SphereSettings,
+};
+pub use world::{
+    Collider, ColliderMotion, ColliderState, CollisionEvent, CollisionEvents, WorldColliders,
+    anchor, move_colliders, translate, update_world_colliders,
+};
 
 use bevy_ecs::prelude::*;
+use bevy_utils::Parallel;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::components::{EffectId, Position, PreviousPosition, Velocity};
+use crate::components::{Age, EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
 use crate::integrate::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
 /// A collider of an effect, as written in presets.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum ColliderSettings {
     /// An infinite plane (default: the ground `y = 0`).
@@ -52,6 +84,8 @@ pub enum ColliderSettings {
     Box(BoxSettings),
     /// A capsule (a segment with a radius).
     Capsule(CapsuleSettings),
+    /// A heightfield terrain (a grid of heights, given or from noise).
+    Heightfield(HeightfieldSettings),
 }
 
 impl ColliderSettings {
@@ -62,177 +96,288 @@ impl ColliderSettings {
             ColliderSettings::Sphere(s) => s.validate(v),
             ColliderSettings::Box(b) => b.validate(v),
             ColliderSettings::Capsule(c) => c.validate(v),
+            ColliderSettings::Heightfield(h) => h.validate(v),
+        }
+    }
+
+    /// The shape and material.
+    #[must_use]
+    pub fn compile(&self) -> (shapes::Shape, Material) {
+        match self {
+            ColliderSettings::Plane(p) => (shapes::Shape::Plane(p.plane()), p.material),
+            ColliderSettings::Sphere(s) => (s.shape(), s.material),
+            ColliderSettings::Box(b) => (b.shape(), b.material),
+            ColliderSettings::Capsule(c) => (c.shape(), c.material),
+            ColliderSettings::Heightfield(h) => (h.shape(), h.material),
         }
     }
 }
 
-/// An effect's colliders, ready for the per-particle loop.
-#[derive(Clone, Debug, Default)]
-pub struct CompiledColliders {
-    /// Planes, resolved first, in order.
-    pub planes: Vec<Plane>,
-    /// Bounded colliders (spheres, boxes, capsules), resolved after the planes, in order.
-    pub solids: Vec<Solid>,
+/// Compiles an effect's colliders (static, identified by their index).
+#[must_use]
+pub fn compile_colliders(colliders: &[ColliderSettings]) -> ColliderSet {
+    let list = colliders
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let (shape, material) = c.compile();
+            CompiledCollider::new(shape, material, Vec3::ZERO, ColliderId::Effect(i as u32))
+        })
+        .collect();
+    ColliderSet::new(list, 0.0)
 }
 
-impl CompiledColliders {
-    /// From settings.
+/// How an effect detects collisions.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Detection {
+    /// Inside test after the step, numerical implementation 1.
+    #[default]
+    Interference,
+    /// The trajectory over the step, exact times of impact.
+    Continuous,
+}
+
+/// An effect's collision settings (preset field `collision`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionSettings {
+    /// Interference or continuous detection. Default interference.
+    #[serde(default)]
+    pub detection: Detection,
+    /// Most impacts one particle responds to in one (sub)step with continuous detection, in
+    /// [1, 64]; after them it moves on undetected and is then pushed out. Default 4.
+    #[serde(default = "default_max_impacts")]
+    pub max_impacts: u32,
+    /// Fixed collision time step (s): each step is split into `ceil(dt / dt_collision)`
+    /// equal collision steps (substeps, at least the effect's own), each integrated and
+    /// collided. Default none: one collision step per substep.
+    #[serde(default)]
+    pub dt_collision: Option<f64>,
+    /// Record each collision in [`CollisionEvents`]. Default false.
+    #[serde(default)]
+    pub events: bool,
+    /// Collide with the collider entities too. Default true.
+    #[serde(default = "yes")]
+    pub world_colliders: bool,
+}
+
+fn default_max_impacts() -> u32 {
+    4
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for CollisionSettings {
+    fn default() -> Self {
+        Self {
+            detection: Detection::Interference,
+            max_impacts: default_max_impacts(),
+            dt_collision: None,
+            events: false,
+            world_colliders: true,
+        }
+    }
+}
+
+impl CollisionSettings {
+    /// Checks the values.
+    pub fn validate(&self, v: &mut Validator) {
+        v.in_range("max_impacts", self.max_impacts.into(), 1.0, 64.0);
+        if let Some(d) = self.dt_collision {
+            v.positive("dt_collision", d);
+        }
+    }
+
+    /// Collision steps per step of `dt` (s): `ceil(dt / dt_collision)` (1 without one), at
+    /// most [`Substeps::MAX`](crate::Substeps::MAX).
     #[must_use]
-    pub fn compile(colliders: &[ColliderSettings]) -> Self {
-        let mut out = Self::default();
-        for c in colliders {
-            match c {
-                ColliderSettings::Plane(p) => out.planes.push(Plane::new(p)),
-                ColliderSettings::Sphere(s) => out.solids.push(Solid::new(s.shape(), s.material)),
-                ColliderSettings::Box(b) => out.solids.push(Solid::new(b.shape(), b.material)),
-                ColliderSettings::Capsule(c) => {
-                    out.solids.push(Solid::new(c.shape(), c.material));
+    pub fn collision_steps(&self, dt: f64) -> u32 {
+        match self.dt_collision {
+            Some(d) if d > 0.0 => {
+                // A relative 1e-9 of slack: 1/60 over 1/240 is 4 collision steps, not 5.
+                let n = (dt / d * (1.0 - 1e-9)).ceil();
+                if n.is_finite() {
+                    (n as u32).clamp(1, crate::Substeps::MAX)
+                } else {
+                    crate::Substeps::MAX
                 }
             }
+            _ => 1,
         }
-        out
     }
+}
 
-    /// Whether there is nothing to collide with.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.planes.is_empty() && self.solids.is_empty()
-    }
-
-    /// Numerical implementation 1 for one particle over a step of `dt` (s) from `x0`; updates
-    /// the candidate position `x` and the stored velocity `v`. Returns whether any collider
-    /// responded.
-    ///
-    /// `velocity_is_average`: the integrator's stored velocity is the step's average velocity
+/// One particle's (sub)step as the collide stage sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleStep {
+    /// Position at the start of the (sub)step, `x(t)` (m).
+    pub x0: Vec3,
+    /// Candidate position `x(t + dt)` (m), updated.
+    pub x: Vec3,
+    /// Stored velocity (m/s), updated.
+    pub v: Vec3,
+    /// (Sub)step length (s), > 0.
+    pub dt: f32,
+    /// Time from the end of this (sub)step to the end of the whole step (s): the colliders'
+    /// poses are those at the step's end.
+    pub lag: f32,
+    /// Whether the integrator's stored velocity is the step's average velocity
     /// (`x(t + dt) = x(t) + dt v(t + dt)`, as in symplectic Euler, velocity first). Then the
-    /// stored velocity becomes the responded average exactly, rather than receiving the
-    /// change `v' - v` computed from rounded positions (so a particle stopped by static
-    /// friction reads exactly zero velocity). Otherwise it receives that change.
-    #[inline]
-    pub fn resolve(
-        &self,
-        x0: Vec3,
-        x: &mut Vec3,
-        v: &mut Vec3,
-        dt: f32,
-        velocity_is_average: bool,
-    ) -> bool {
-        let mut hit = false;
-        for plane in &self.planes {
-            if plane.signed_distance(*x) >= 0.0 {
-                continue;
-            }
-            hit = true;
-            let n = plane.normal;
-            replay(x0, x, v, dt, n, &plane.material, velocity_is_average);
-            let phi = plane.signed_distance(*x);
-            if phi < 0.0 {
-                *x -= phi * n;
-            }
-        }
-        for solid in &self.solids {
-            if solid.shape.signed_distance(*x) >= 0.0 {
-                continue;
-            }
-            hit = true;
-            let n = solid.shape.normal(entry_point(&solid.shape, x0, *x));
-            replay(x0, x, v, dt, n, &solid.material, velocity_is_average);
-            if solid.shape.signed_distance(*x) < 0.0 {
-                // Started inside, or the replay ended inside a curved surface: the closest
-                // surface point.
-                *x = solid.shape.project(*x);
-            }
-        }
-        hit
-    }
+    /// stored velocity becomes the responded average exactly (so a particle stopped by static
+    /// friction reads exactly zero); otherwise it receives the change.
+    pub velocity_is_average: bool,
 }
 
-/// Steps 3 and 4 of implementation 1 for one collider of normal `n`: responds on the step's
-/// average velocity `(x - x0) / dt`, gives the stored velocity the responded average (or its
-/// change, see [`CompiledColliders::resolve`]) and replays `x = x0 + dt v'`.
-#[inline]
-fn replay(
-    x0: Vec3,
-    x: &mut Vec3,
-    v: &mut Vec3,
-    dt: f32,
-    n: Vec3,
-    material: &Material,
-    velocity_is_average: bool,
-) {
-    let avg = (*x - x0) / dt;
-    let after = collision_response(avg, n, material);
-    if velocity_is_average {
-        *v = after;
-    } else {
-        *v += after - avg;
-    }
-    *x = x0 + dt * after;
+/// A collision found by [`resolve_interference`] or [`resolve_continuous`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// The collider.
+    pub collider: ColliderId,
+    /// Time from the start of the (sub)step (s).
+    pub time: f32,
+    /// Where the particle was after the response (m).
+    pub point: Vec3,
+    /// Outward unit normal.
+    pub normal: Vec3,
+    /// Change of velocity (m/s).
+    pub dv: Vec3,
+    /// What it did.
+    pub on_hit: OnHit,
 }
 
-/// Halvings of the step's segment when looking for where it entered a solid: the crossing is
-/// then located to `|x - x0| / 2^16` (about 1 um for a 6 cm step).
-const ENTRY_HALVINGS: u32 = 16;
-
-/// Where the segment from `x0` (outside, `phi >= 0`) to `x` (inside) crosses the surface of
-/// `shape`, by bisection on `phi`; `x` itself when `x0` is not outside (the particle started
-/// inside).
-///
-/// Why not the normal at `x` itself, as the notes' implementation 1 says: for a box, the
-/// normal at an inside point is that of the face of least penetration, and a fast particle
-/// landing near an edge is nearer the side face than the face it came through, so it would be
-/// turned sideways and pushed into a neighbouring collider (sparks falling onto a stair would
-/// slip into the gap between two steps). The normal where the path entered is the right one;
-/// for planes it is the same normal, for curved surfaces it differs from the notes' by O(dt).
-fn entry_point(shape: &shapes::Shape, x0: Vec3, x: Vec3) -> Vec3 {
-    if shape.signed_distance(x0) < 0.0 {
-        return x;
-    }
-    let (mut outside, mut inside) = (x0, x);
-    for _ in 0..ENTRY_HALVINGS {
-        let mid = 0.5 * (outside + inside);
-        if shape.signed_distance(mid) < 0.0 {
-            inside = mid;
-        } else {
-            outside = mid;
-        }
-    }
-    inside
-}
-
-/// Collide stage, built-in part. Reads previous position; writes position and velocity.
+/// Collide stage, built-in part. Reads previous position and the effect's and world's
+/// colliders; writes position and velocity (and, for particles killed by a collider, age: set
+/// to infinity so the lifecycle stage despawns them as expired), and collision events.
+#[allow(clippy::type_complexity)]
 pub fn collide_particles(
-    mut q: Query<(&mut Position, &PreviousPosition, &mut Velocity, &EffectId)>,
+    mut q: Query<(
+        Entity,
+        &mut Position,
+        &PreviousPosition,
+        &mut Velocity,
+        &EffectId,
+        &mut Age,
+    )>,
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
+    world: Res<WorldColliders>,
+    mut events: ResMut<CollisionEvents>,
+    mut found: Local<Parallel<Vec<CollisionEvent>>>,
 ) {
     let table = &*table;
     let passes = &*passes;
-    if table
-        .iter()
-        .all(|(_, slot)| slot.params.colliders.is_empty())
+    let world_set = &world.set;
+    if world_set.is_empty()
+        && table
+            .iter()
+            .all(|(_, slot)| slot.params.colliders.is_empty())
     {
         return;
     }
-    for_each_table!(q, |(mut xs, x0s, mut vs, effects)| {
-        let data = (&mut *xs, x0s, &mut *vs, effects);
-        par_for_slices(par.parallel, data, |(xs, x0s, vs, effects)| {
-            let mut lookup = table.lookup();
-            for (((x, x0), v), e) in xs.iter_mut().zip(x0s).zip(vs.iter_mut()).zip(effects) {
-                let Some(p) = lookup.params(*e) else {
-                    continue;
-                };
-                // The effect's (sub)step length, if it steps in this substep.
-                let Some(dt) = passes.steps(e.index()) else {
-                    continue;
-                };
-                if dt <= 0.0 || p.colliders.is_empty() {
-                    continue;
+    let found_ref = &*found;
+    for_each_table!(q, |(entities, mut xs, x0s, mut vs, effects, mut ages)| {
+        let data = ((entities, &mut *xs), x0s, &mut *vs, effects, &mut *ages);
+        par_for_slices(
+            par.parallel,
+            data,
+            |((entities, xs), x0s, vs, effects, ages)| {
+                let mut lookup = table.lookup();
+                let mut scratch = Vec::new();
+                let mut local = Vec::new();
+                let items = entities.iter().zip(xs.iter_mut()).zip(x0s);
+                let rest = vs.iter_mut().zip(effects).zip(ages.iter_mut());
+                for (((entity, x), x0), ((v, e), age)) in items.zip(rest) {
+                    let Some(params) = lookup.params(*e) else {
+                        continue;
+                    };
+                    // The effect's (sub)step length, if it steps in this substep.
+                    let Some(dt) = passes.steps(e.index()) else {
+                        continue;
+                    };
+                    let with_world = params.collision.world_colliders && !world_set.is_empty();
+                    if dt <= 0.0 || (params.colliders.is_empty() && !with_world) {
+                        continue;
+                    }
+                    let (substep, substeps) = (
+                        passes.substep,
+                        passes.effect(e.index()).map_or(1, |p| p.substeps),
+                    );
+                    let remaining = substeps.saturating_sub(substep + 1);
+                    let lag = if passes.in_step {
+                        remaining as f32 * dt
+                    } else {
+                        0.0
+                    };
+                    let offset = if passes.in_step {
+                        substep as f32 * dt
+                    } else {
+                        0.0
+                    };
+                    let mut step = ParticleStep {
+                        x0: x0.0,
+                        x: x.0,
+                        v: v.0,
+                        dt,
+                        lag,
+                        velocity_is_average: params.integrator.velocity_is_average(),
+                    };
+                    let both = [&params.colliders, world_set];
+                    let sets: &[&ColliderSet] = if with_world { &both } else { &both[..1] };
+                    let record = params.collision.events;
+                    let mut hit = |h: Hit| {
+                        if record {
+                            local.push(CollisionEvent {
+                                particle: *entity,
+                                effect: *e,
+                                collider: h.collider,
+                                time: offset + h.time,
+                                point: h.point,
+                                normal: h.normal,
+                                dv: h.dv,
+                                outcome: h.on_hit,
+                            });
+                        }
+                    };
+                    let killed = match params.collision.detection {
+                        Detection::Interference => {
+                            resolve_interference(sets, &mut step, &mut scratch, &mut hit)
+                        }
+                        Detection::Continuous => resolve_continuous(
+                            sets,
+                            &mut step,
+                            params.collision.max_impacts,
+                            &mut scratch,
+                            &mut hit,
+                        ),
+                    };
+                    if step.x != x.0 {
+                        x.0 = step.x;
+                    }
+                    if step.v != v.0 {
+                        v.0 = step.v;
+                    }
+                    if killed {
+                        age.0 = f64::INFINITY;
+                    }
                 }
-                let average = p.integrator.velocity_is_average();
-                p.colliders.resolve(x0.0, &mut x.0, &mut v.0, dt, average);
-            }
-        });
+                if !local.is_empty() {
+                    found_ref.borrow_local_mut().append(&mut local);
+                }
+            },
+        );
     });
+    let before = events.events.len();
+    for list in found.iter_mut() {
+        events.events.append(list);
+    }
+    if events.events.len() > before {
+        events.events.sort_by(|a, b| {
+            (a.particle, a.time)
+                .partial_cmp(&(b.particle, b.time))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+    }
 }

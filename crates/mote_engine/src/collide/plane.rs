@@ -4,6 +4,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::Material;
+use super::shapes::PlaneShape;
 use crate::validate::Validator;
 
 /// The plane `n . x = offset`; the outside (where particles belong) is `n . x > offset`.
@@ -45,36 +46,17 @@ impl PlaneSettings {
     }
 }
 
-/// A plane with a unit normal.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Plane {
-    /// Outward unit normal.
-    pub normal: Vec3,
-    /// `n . x` on the plane (m).
-    pub offset: f32,
-    /// Material.
-    pub material: Material,
-}
-
-impl Plane {
-    /// From settings, normalising the normal (and scaling the offset with it, so the plane is
-    /// the same set of points).
+impl PlaneSettings {
+    /// The plane with its normal normalised (and the offset scaled with it, so it is the same
+    /// set of points).
     #[must_use]
-    pub fn new(s: &PlaneSettings) -> Self {
+    pub fn plane(&self) -> PlaneShape {
         // In f64: the length of a huge f32 normal would overflow f32.
-        let n = s.normal.as_dvec3();
+        let n = self.normal.as_dvec3();
         let len = n.length();
-        Self {
+        PlaneShape {
             normal: (n / len).as_vec3(),
-            offset: (f64::from(s.offset) / len) as f32,
-            material: s.material,
+            offset: (f64::from(self.offset) / len) as f32,
         }
-    }
-
-    /// Signed distance `phi(x) = n . x - offset` (m), positive outside.
-    #[must_use]
-    #[inline]
-    pub fn signed_distance(&self, x: Vec3) -> f32 {
-        self.normal.dot(x) - self.offset
     }
 }

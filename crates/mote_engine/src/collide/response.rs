@@ -26,10 +26,39 @@ pub struct Material {
     /// `exp(-D |dvN|)`. Default 0.
     #[serde(default)]
     pub wet_friction: f32,
+    /// Approach speed (m/s, >= 0) below which a collision does not bounce (`eps` counts as 0):
+    /// the contact threshold that lets particles come to rest instead of jittering, like
+    /// Box2D's restitution threshold (1 m/s there too). A particle resting under gravity
+    /// approaches at `|g . n| dt` each step and bounces back at `eps` times what it brings, so
+    /// bounces settle when this exceeds `|g . n| dt / (1 - eps)` (0.33 m/s for `eps = 0.5` at
+    /// 60 Hz). Default 1.
+    #[serde(default = "one")]
+    pub bounce_threshold: f32,
+    /// What a collision does to the particle. Default [`OnHit::Bounce`].
+    #[serde(default)]
+    pub on_hit: OnHit,
+}
+
+/// What a collision with a collider does to the particle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OnHit {
+    /// Restitution and friction ([`collision_response`]).
+    #[default]
+    Bounce,
+    /// The particle stops on the surface and moves with the collider from then on (relative
+    /// velocity zero, every step it touches).
+    Stick,
+    /// The particle stops at the surface and is despawned by the lifecycle stage of the same
+    /// step (counted as expired; a [`CollisionEvent`](super::CollisionEvent) says why).
+    Kill,
 }
 
 fn half() -> f32 {
     0.5
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 impl Default for Material {
@@ -39,6 +68,8 @@ impl Default for Material {
             friction: 0.0,
             static_friction: None,
             wet_friction: 0.0,
+            bounce_threshold: 1.0,
+            on_hit: OnHit::Bounce,
         }
     }
 }
@@ -62,6 +93,19 @@ impl Material {
             }
         }
         v.non_negative("wet_friction", self.wet_friction.into());
+        v.non_negative("bounce_threshold", self.bounce_threshold.into());
+    }
+
+    /// The restitution for an approach at normal speed `approach` (m/s, >= 0): `restitution`,
+    /// or 0 below [`bounce_threshold`](Self::bounce_threshold).
+    #[must_use]
+    #[inline]
+    pub fn restitution_at(&self, approach: f32) -> f32 {
+        if approach < self.bounce_threshold {
+            0.0
+        } else {
+            self.restitution
+        }
     }
 
     /// The static friction coefficient `mu_s` (`friction` unless set).
@@ -115,9 +159,11 @@ pub fn wet_friction(vt: Vec3, d: f32, dvn: f32) -> Vec3 {
 }
 
 /// Response of a velocity `v` (relative to the surface) hitting a surface of outward unit
-/// normal `n`: when approaching (`vN = v.n < 0`), `vN' = -eps vN` with `dvN = (1 + eps)|vN|`,
+/// normal `n`: when approaching (`vN = v.n < 0`), `vN' = -eps vN` with `dvN = (1 + eps)|vN|`
+/// (`eps` = [`Material::restitution_at`] the approach speed: 0 below the bounce threshold),
 /// and on `vT = v - vN n` [`dry_friction_static_kinetic`] then [`wet_friction`]. A separating
-/// velocity is returned unchanged.
+/// velocity is returned unchanged. [`OnHit::Stick`] and [`OnHit::Kill`] return zero (at rest
+/// relative to the surface).
 #[must_use]
 #[inline]
 pub fn collision_response(v: Vec3, n: Vec3, material: &Material) -> Vec3 {
@@ -125,12 +171,16 @@ pub fn collision_response(v: Vec3, n: Vec3, material: &Material) -> Vec3 {
     if vn >= 0.0 {
         return v;
     }
+    if material.on_hit != OnHit::Bounce {
+        return Vec3::ZERO;
+    }
+    let eps = material.restitution_at(-vn);
     let vt = v - vn * n;
-    let dvn = (1.0 + material.restitution) * -vn;
+    let dvn = (1.0 + eps) * -vn;
     let mut vt =
         dry_friction_static_kinetic(vt, material.static_coefficient(), material.friction, dvn);
     if material.wet_friction > 0.0 {
         vt = wet_friction(vt, material.wet_friction, dvn);
     }
-    vt - material.restitution * vn * n
+    vt - eps * vn * n
 }

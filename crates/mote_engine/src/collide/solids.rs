@@ -1,12 +1,13 @@
-//! Preset settings of the bounded colliders (sphere, solid or hollow; oriented box; capsule)
-//! and their compiled form, a [`Shape`] with a [`Material`]. The geometry (signed distance,
-//! normal, closest surface point) is in [`super::shapes`].
+//! Preset settings of the colliders other than the plane (sphere, solid or hollow; oriented
+//! box; capsule; heightfield terrain), each compiled to a [`Shape`]. The geometry (signed
+//! distance, normal, closest surface point) is in [`super::shapes`].
 
 use glam::{Quat, Vec3};
+use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
 use serde::{Deserialize, Serialize};
 
 use super::Material;
-use super::shapes::{BoxShape, CapsuleShape, Shape, SphereShape};
+use super::shapes::{BoxShape, CapsuleShape, Heightfield, Shape, SphereShape};
 use crate::validate::Validator;
 
 /// A sphere collider: solid (particles stay outside, `phi = |x - c| - r`) or hollow (a
@@ -127,19 +128,126 @@ impl CapsuleSettings {
     }
 }
 
-/// A bounded collider ready for the collide stage: its shape and material.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Solid {
-    /// Geometry.
-    pub shape: Shape,
+/// A heightfield terrain collider: a grid of `(nx + 1) (nz + 1)` node heights over the
+/// rectangle from `origin` to `origin + (nx cell, 0, nz cell)`, bilinear between nodes; the
+/// solid is everything below the surface (beyond the footprint the edge heights continue).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeightfieldSettings {
+    /// Grid corner at minimum x and z (m); its `y` is added to every height.
+    pub origin: Vec3,
+    /// Node spacing in x and z (m), > 0.
+    pub cell: f32,
+    /// Cells along x, in [1, 4096].
+    pub nx: u32,
+    /// Cells along z, in [1, 4096].
+    pub nz: u32,
+    /// Where the node heights come from.
+    pub heights: Heights,
     /// Surface material.
+    #[serde(default)]
     pub material: Material,
 }
 
-impl Solid {
-    /// A solid of `shape` and `material`.
+/// The node heights of a [`HeightfieldSettings`] (m, above `origin.y`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Heights {
+    /// Given values, `(nx + 1) (nz + 1)` of them, row-major with x fastest.
+    Values(Vec<f32>),
+    /// Fractal Perlin noise (the `noise` crate's 2D fBm) at each node's world `(x, z)`:
+    /// `h = amplitude fbm(frequency x, frequency z)`, with fBm in about [-1, 1].
+    Perlin {
+        /// Peak height (m), >= 0.
+        amplitude: f32,
+        /// Spatial frequency (1/m), > 0.
+        frequency: f32,
+        /// Octaves, in [1, 8]. Default 4.
+        #[serde(default = "default_octaves")]
+        octaves: u32,
+        /// Noise seed. Default 0.
+        #[serde(default)]
+        seed: u32,
+    },
+}
+
+fn default_octaves() -> u32 {
+    4
+}
+
+/// Most cells of a heightfield along one axis.
+pub const MAX_HEIGHTFIELD_CELLS: u32 = 4096;
+
+impl HeightfieldSettings {
+    /// Checks the grid, the heights and the material.
+    pub fn validate(&self, v: &mut Validator) {
+        v.finite_vec3("origin", self.origin);
+        v.positive("cell", self.cell.into());
+        let max = f64::from(MAX_HEIGHTFIELD_CELLS);
+        v.in_range("nx", self.nx.into(), 1.0, max);
+        v.in_range("nz", self.nz.into(), 1.0, max);
+        match &self.heights {
+            Heights::Values(values) => {
+                let want = (self.nx as usize + 1) * (self.nz as usize + 1);
+                if values.len() != want {
+                    v.fail(
+                        "heights",
+                        format!(
+                            "a {}x{} heightfield needs (nx + 1)(nz + 1) = {want} heights (got {})",
+                            self.nx,
+                            self.nz,
+                            values.len()
+                        ),
+                    );
+                }
+                v.field("heights", |v| {
+                    for (i, h) in values.iter().enumerate() {
+                        v.finite(&i.to_string(), (*h).into());
+                    }
+                });
+            }
+            Heights::Perlin {
+                amplitude,
+                frequency,
+                octaves,
+                ..
+            } => v.field("heights", |v| {
+                v.field("Perlin", |v| {
+                    v.non_negative("amplitude", (*amplitude).into());
+                    v.positive("frequency", (*frequency).into());
+                    v.in_range("octaves", (*octaves).into(), 1.0, 8.0);
+                });
+            }),
+        }
+        v.field("material", |v| self.material.validate(v));
+    }
+
+    /// The shape, with the heights sampled (for [`Heights::Perlin`]).
     #[must_use]
-    pub fn new(shape: Shape, material: Material) -> Self {
-        Self { shape, material }
+    pub fn shape(&self) -> Shape {
+        let (nx, nz) = (self.nx as usize, self.nz as usize);
+        let field = match &self.heights {
+            Heights::Values(values) => Heightfield {
+                origin: self.origin,
+                cell: self.cell,
+                nx,
+                nz,
+                heights: values.clone(),
+            },
+            Heights::Perlin {
+                amplitude,
+                frequency,
+                octaves,
+                seed,
+            } => {
+                let fbm = Fbm::<Perlin>::new(*seed)
+                    .set_octaves(*octaves as usize)
+                    .set_frequency(f64::from(*frequency));
+                let amplitude = f64::from(*amplitude);
+                Heightfield::from_fn(self.origin, self.cell, nx, nz, |x, z| {
+                    (amplitude * fbm.get([f64::from(x), f64::from(z)])) as f32
+                })
+            }
+        };
+        Shape::Heightfield(field)
     }
 }

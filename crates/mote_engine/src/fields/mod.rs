@@ -268,7 +268,8 @@ impl CompiledField {
                 // No ramp shape for the others yet: the flow is not bent around them.
                 ColliderSettings::Sphere(_)
                 | ColliderSettings::Box(_)
-                | ColliderSettings::Capsule(_) => {}
+                | ColliderSettings::Capsule(_)
+                | ColliderSettings::Heightfield(_) => {}
             }
         }
         self.bake(s);

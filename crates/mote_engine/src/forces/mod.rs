@@ -300,7 +300,7 @@ pub fn accumulate_linear_forces(
                             f.0 += well.force(x.0, m.0);
                         }
                         for form in &p.repulsion {
-                            for plane in &p.colliders.planes {
+                            for plane in p.colliders.planes() {
                                 let n = plane.normal;
                                 f.0 += form.force(plane.signed_distance(x.0), v.0.dot(n), n);
                             }

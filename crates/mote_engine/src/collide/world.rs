@@ -1,0 +1,234 @@
+//! Colliders as entities, and collision events.
+//!
+//! A [`Collider`] entity collides with the particles of every effect (unless the effect's
+//! [`CollisionSettings::world_colliders`](super::CollisionSettings::world_colliders) is off),
+//! beside the effect's own colliders from its preset. Its motion:
+//! - [`ColliderMotion::Static`]: it stays put (velocity zero);
+//! - [`ColliderMotion::Velocity`]`(u)`: Mote moves it by `u dt` at the start of each step
+//!   (emit stage), so during the step it is at its pose at the step's end;
+//! - [`ColliderMotion::Tracked`]: a user system moves it (edits its shape) before the collide
+//!   stage of a step; Mote infers its velocity from the move, `u = (p - p_prev) / dt` of its
+//!   anchor point.
+//!
+//! Responses use the particle's velocity relative to the collider's, and a collider's pose
+//! inside a step ending at `T` is its end pose moved by `-u (T - t)`.
+//!
+//! [`CollisionEvents`] lists the step's collisions of the effects that ask for them
+//! ([`CollisionSettings::events`](super::CollisionSettings::events)); it is cleared at the
+//! start of each step, so a user system in the lifecycle stage (or code after the step) reads
+//! one step's collisions.
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+
+use super::Material;
+use super::response::OnHit;
+use super::set::{ColliderId, ColliderSet, CompiledCollider};
+use super::shapes::Shape;
+use crate::components::EffectId;
+use crate::integrate::IntegrationPasses;
+use crate::simulation::SimClock;
+
+/// How a collider entity moves.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum ColliderMotion {
+    /// Never moves.
+    #[default]
+    Static,
+    /// Moves at this constant velocity (m/s): Mote translates it by `u dt` each step.
+    Velocity(Vec3),
+    /// Moved by a user system; the velocity is inferred from each step's move of its anchor.
+    Tracked,
+}
+
+/// A collider entity: a shape, a material, a motion. Spawn it with
+/// `world.spawn(Collider::new(shape, material))`.
+#[derive(Component, Clone, Debug, PartialEq)]
+#[require(ColliderState)]
+pub struct Collider {
+    /// Geometry, in world space.
+    pub shape: Shape,
+    /// Surface material.
+    pub material: Material,
+    /// How it moves. Default static.
+    pub motion: ColliderMotion,
+}
+
+impl Collider {
+    /// A static collider.
+    #[must_use]
+    pub fn new(shape: impl Into<Shape>, material: Material) -> Self {
+        Self {
+            shape: shape.into(),
+            material,
+            motion: ColliderMotion::Static,
+        }
+    }
+
+    /// The same collider moving at `velocity` (m/s).
+    #[must_use]
+    pub fn with_velocity(mut self, velocity: Vec3) -> Self {
+        self.motion = ColliderMotion::Velocity(velocity);
+        self
+    }
+
+    /// The same collider, moved by a user system (velocity inferred).
+    #[must_use]
+    pub fn tracked(mut self) -> Self {
+        self.motion = ColliderMotion::Tracked;
+        self
+    }
+}
+
+/// Mote's bookkeeping of a collider entity (added with [`Collider`]).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ColliderState {
+    /// Velocity over the last step (m/s).
+    pub velocity: Vec3,
+    /// Anchor at the last step (for [`ColliderMotion::Tracked`]).
+    pub last_anchor: Option<Vec3>,
+}
+
+/// A point that moves with the shape (its centre, origin or first end; for a plane, the point
+/// of it nearest the origin).
+#[must_use]
+pub fn anchor(shape: &Shape) -> Vec3 {
+    match shape {
+        Shape::Plane(p) => p.normal * p.offset,
+        Shape::Sphere(s) => s.center,
+        Shape::Box(b) => b.center,
+        Shape::Capsule(c) => c.a,
+        Shape::Heightfield(h) => h.origin,
+    }
+}
+
+/// Moves `shape` by `d` (m).
+pub fn translate(shape: &mut Shape, d: Vec3) {
+    match shape {
+        Shape::Plane(p) => p.offset += p.normal.dot(d),
+        Shape::Sphere(s) => s.center += d,
+        Shape::Box(b) => b.center += d,
+        Shape::Capsule(c) => {
+            c.a += d;
+            c.b += d;
+        }
+        Shape::Heightfield(h) => h.origin += d,
+    }
+}
+
+/// The collider entities compiled for the collide stage (rebuilt when they change).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct WorldColliders {
+    /// The colliders and their broad phase.
+    pub set: ColliderSet,
+    /// Collider entities left out because their shape or velocity is not finite.
+    pub invalid: Vec<Entity>,
+}
+
+/// One collision of a particle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollisionEvent {
+    /// The particle.
+    pub particle: Entity,
+    /// Its effect.
+    pub effect: EffectId,
+    /// What it hit.
+    pub collider: ColliderId,
+    /// When, from the start of the step (s): the impact time with continuous detection, the
+    /// end of the (sub)step with interference detection.
+    pub time: f32,
+    /// Where the particle was after the response (m).
+    pub point: Vec3,
+    /// The collider's outward unit normal there.
+    pub normal: Vec3,
+    /// The change of the particle's velocity (m/s).
+    pub dv: Vec3,
+    /// What the collision did.
+    pub outcome: OnHit,
+}
+
+/// The current step's collisions, for the effects with
+/// [`CollisionSettings::events`](super::CollisionSettings::events) on; ordered by particle
+/// entity, then time (the same on any number of threads).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct CollisionEvents {
+    /// The collisions.
+    pub events: Vec<CollisionEvent>,
+}
+
+/// Emit stage: clears the collision events and moves the colliders that have a velocity by
+/// `u dt`.
+pub fn move_colliders(
+    mut colliders: Query<(&mut Collider, &mut ColliderState)>,
+    mut events: ResMut<CollisionEvents>,
+    clock: Res<SimClock>,
+) {
+    events.events.clear();
+    let dt = clock.dt as f32;
+    for (mut c, mut state) in &mut colliders {
+        if let ColliderMotion::Velocity(u) = c.motion {
+            translate(&mut c.shape, u * dt);
+            state.velocity = u;
+        }
+    }
+}
+
+/// Collide stage, first system: infers the velocity of tracked colliders and recompiles
+/// [`WorldColliders`] when a collider was added, changed or removed (once per step: at the
+/// first substep).
+pub fn update_world_colliders(
+    mut colliders: Query<(Entity, Ref<Collider>, &mut ColliderState)>,
+    mut removed: RemovedComponents<Collider>,
+    mut world: ResMut<WorldColliders>,
+    clock: Res<SimClock>,
+    passes: Res<IntegrationPasses>,
+) {
+    if passes.in_step && passes.substep != 0 {
+        return;
+    }
+    let dt = clock.dt as f32;
+    let mut dirty = removed.read().count() > 0;
+    let mut count = 0;
+    for (_, c, mut state) in &mut colliders {
+        count += 1;
+        let velocity = match c.motion {
+            ColliderMotion::Static => Vec3::ZERO,
+            ColliderMotion::Velocity(u) => u,
+            ColliderMotion::Tracked => {
+                let now = anchor(&c.shape);
+                let u = state
+                    .last_anchor
+                    .map_or(Vec3::ZERO, |last| (now - last) / dt);
+                state.last_anchor = Some(now);
+                u
+            }
+        };
+        if c.is_changed() || velocity != state.velocity {
+            dirty = true;
+        }
+        state.velocity = velocity;
+    }
+    if !dirty && count == world.set.len() + world.invalid.len() {
+        return;
+    }
+    let mut list = Vec::with_capacity(count);
+    world.invalid.clear();
+    for (entity, c, state) in &colliders {
+        let (lo, hi) = c.shape.aabb();
+        let finite = anchor(&c.shape).is_finite()
+            && state.velocity.is_finite()
+            && !lo.is_nan()
+            && !hi.is_nan();
+        if !finite {
+            world.invalid.push(entity);
+            continue;
+        }
+        list.push(CompiledCollider::new(
+            c.shape.clone(),
+            c.material,
+            state.velocity,
+            ColliderId::Entity(entity),
+        ));
+    }
+    world.set = ColliderSet::new(list, dt);
+}
