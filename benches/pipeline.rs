@@ -20,6 +20,10 @@
 //!   direct curl noise (8-wide) and curl noise baked at 64^3, at random and sorted particle
 //!   order, one thread.
 //!
+//! - `colliders/<mode>/20000`: a step of 20k particles falling through 1000 sphere pegs
+//!   (collider entities) onto the ground, with the broad phase's grid (interference and
+//!   continuous detection), without it (every particle tests every peg), and without pegs.
+//!
 //! `cargo bench --bench pipeline`; `mote bench` runs the same scenes and writes JSON
 //! (`mote bench --fields` the field ones at 1M particles).
 
@@ -169,10 +173,26 @@ fn fields(c: &mut Criterion) {
     group.finish();
 }
 
+fn colliders(c: &mut Criterion) {
+    use mote_bench::colliders::{PegMode, peg_simulation};
+    let n = 20_000;
+    let mut group = c.benchmark_group("colliders");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(3))
+        .throughput(Throughput::Elements(n as u64));
+    for mode in PegMode::ALL {
+        let mut sim = peg_simulation(mode, n, false);
+        group.bench_function(BenchmarkId::new(mode.name(), n), |b| b.iter(|| sim.step()));
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     pipeline,
     fields,
+    colliders,
     integrators,
     grid,
     cloth_springs,

@@ -357,3 +357,57 @@ fn the_sparks_preset_never_leaves_a_spark_inside_a_stair() {
         "only {on_stairs} spark-steps on the stairs"
     );
 }
+
+/// The shipped snow preset (a heightfield of Perlin hills in a gusty wind), run for 6 s with its
+/// cloud lowered to 2 m so flakes land early: after every step no flake is below the terrain
+/// (more than 1e-5 m, f32 rounding of heights of about 1 m), and the snow settles: of the
+/// flakes lying on the terrain (within 1 cm) at the end, most are at rest. Why most and not
+/// all: where the gusts' pull exceeds the static friction a flake slides on (the preset's
+/// comment bounds the pull at 1e-4 N against a holding force of 2e-4 N cos(theta)), and
+/// flakes that just landed are still slowing down. `>= 80 %` at rest (`|v| < 1 mm/s`).
+#[test]
+fn the_snow_preset_settles_on_its_heightfield() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets/snow.ron");
+    let mut settings = mote::preset::load_preset(&path).expect("the shipped snow preset loads");
+    settings.emitters[0].position.y = 2.0;
+    let Some(ColliderSettings::Heightfield(h)) = settings.colliders.first() else {
+        panic!("the snow preset's first collider is its heightfield");
+    };
+    let mote::collide::shapes::Shape::Heightfield(terrain) = h.shape() else {
+        unreachable!()
+    };
+    let dt = settings.dt;
+    let mut sim = Simulation::new(StepConfig {
+        dt,
+        max_steps_per_frame: 8,
+    })
+    .expect("valid dt");
+    sim.spawn_effect(settings).expect("valid preset");
+    let mut worst = f32::NEG_INFINITY;
+    for _ in 0..(6.0 / dt).round() as usize {
+        sim.step();
+        let world = sim.world_mut();
+        let mut q = world.query::<&Position>();
+        for x in q.iter(world) {
+            worst = worst.max(terrain.height(x.0.x, x.0.z) - x.0.y);
+        }
+    }
+    assert!(
+        worst <= 1e-5,
+        "a flake ended a step {worst} m below the terrain"
+    );
+    let world = sim.world_mut();
+    let mut q = world.query::<(&Position, &Velocity)>();
+    let (mut lying, mut resting) = (0usize, 0usize);
+    for (x, v) in q.iter(world) {
+        if x.0.y - terrain.height(x.0.x, x.0.z) < 0.01 {
+            lying += 1;
+            resting += usize::from(v.0.length() < 1e-3);
+        }
+    }
+    assert!(lying > 1000, "only {lying} flakes reached the ground");
+    assert!(
+        resting * 5 >= lying * 4,
+        "{resting} of {lying} flakes on the ground are at rest"
+    );
+}

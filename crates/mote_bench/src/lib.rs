@@ -21,6 +21,7 @@ use mote_engine::{
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
+pub mod colliders;
 pub mod fields;
 
 /// A benchmark scene.

@@ -79,6 +79,13 @@ enum Command {
         /// direct and baked. --particles sets the count (default 1000000).
         #[arg(long, conflicts_with_all = ["grid", "scenario", "forces"])]
         fields: bool,
+        /// Instead, time whole steps of particles falling through 1000 sphere pegs (collider
+        /// entities, a 10 x 10 x 10 lattice) onto the ground: with the broad phase's grid by
+        /// interference and by continuous detection, without the grid (every particle tests
+        /// every peg), and without pegs, on one thread and on all. --particles sets the count
+        /// (default 20000).
+        #[arg(long, conflicts_with_all = ["grid", "scenario", "forces", "fields"])]
+        colliders: bool,
         /// With --forces: `small` shrinks every size (20 x 20 cloth, 200 and 2000 particles)
         /// for quick checks and tests; `full` (the default) is the benchmark.
         #[arg(long, value_enum, default_value_t = ForcesScale::Full, hide = true, requires = "forces")]
@@ -146,8 +153,10 @@ fn main() -> ExitCode {
             forces,
             forces_scale,
             fields,
+            colliders,
         } => match grid {
             _ if forces => bench_forces(json, steps, forces_scale),
+            _ if colliders => bench_colliders(json, particles, steps),
             _ if fields => bench_fields(json, particles, steps),
             Some(side) => bench_grid(json, side as usize, steps),
             None => bench(json, particles, steps, scenario.as_deref()),
@@ -484,6 +493,49 @@ fn bench_forces(json: bool, steps: usize, scale: ForcesScale) -> ExitCode {
         gravity[0].ms_per_step / gravity[1].ms_per_step,
         gravity[0].kernel_ms / gravity[1].kernel_ms
     );
+    ExitCode::SUCCESS
+}
+
+/// `mote bench --colliders`: steps through 1000 pegs, with and without the grid.
+fn bench_colliders(json: bool, particles: Vec<usize>, steps: usize) -> ExitCode {
+    use mote_bench::colliders::{PegMode, measure_pegs};
+    let counts = if particles.is_empty() {
+        vec![20_000]
+    } else {
+        particles
+    };
+    if !json {
+        println!(
+            "{:<16} {:>9} {:>10} {:>7} {:>11} {:>13} {:>14}",
+            "mode", "colliders", "particles", "threads", "ms/step", "ns/particle", "vs no pegs"
+        );
+    }
+    for &n in &counts {
+        for parallel in [false, true] {
+            let mut base = None;
+            for mode in PegMode::ALL {
+                let r = measure_pegs(mode, n.max(1), parallel, steps.max(1));
+                let base_ms = *base.get_or_insert(r.ms_per_step);
+                if json {
+                    if let Err(e) = print_json_line(&r) {
+                        eprintln!("error: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                } else {
+                    println!(
+                        "{:<16} {:>9} {:>10} {:>7} {:>11.2} {:>13.1} {:>13.2}x",
+                        r.mode,
+                        r.colliders,
+                        r.particles,
+                        r.threads,
+                        r.ms_per_step,
+                        r.ns_per_particle,
+                        r.ms_per_step / base_ms
+                    );
+                }
+            }
+        }
+    }
     ExitCode::SUCCESS
 }
 

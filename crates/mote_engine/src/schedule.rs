@@ -41,9 +41,12 @@ pub enum MoteSystems {
     /// ask for more force passes (clear, accumulate, advect, integrate again) until their
     /// solve converges; substeps repeat the force passes and the collide stage.
     Integrate,
-    /// Checks the candidate positions against the effect's colliders and applies the collision
-    /// response (restitution and friction) on the step's average velocity, replaying the
-    /// position (the notes' numerical implementation 1).
+    /// Checks each particle's step against its effect's colliders and the collider entities
+    /// (near it, by the broad phase's grid) and applies the collision response (restitution,
+    /// dry and wet friction): by interference detection and the notes' numerical
+    /// implementation 1, or by continuous detection (advance to the exact time of impact,
+    /// respond, continue). Writes position and velocity, and the step's
+    /// [`CollisionEvents`](crate::CollisionEvents).
     Collide,
     /// Ages particles, despawns those whose age reached their lifetime, removes (and counts)
     /// particles whose state is not finite, and enforces each effect's capacity.

@@ -103,7 +103,7 @@ pub fn resolve_continuous(
     hit: &mut impl FnMut(Hit),
 ) -> bool {
     let dt = p.dt;
-    let avg = (p.x - p.x0) / dt;
+    let avg = p.average_velocity();
     let a = if p.velocity_is_average {
         Vec3::ZERO
     } else {

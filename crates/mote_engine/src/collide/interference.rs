@@ -80,7 +80,7 @@ pub fn resolve_interference(
             let x0r = p.x0 + c.velocity * (p.lag + p.dt);
             let entry = entry_point(&c.shape, x0r, xr);
             let n = c.shape.normal(entry);
-            let avg = (p.x - p.x0) / p.dt;
+            let avg = p.average_velocity();
             let after = c.velocity + collision_response(avg - c.velocity, n, &c.material);
             let before = p.v;
             if p.velocity_is_average {

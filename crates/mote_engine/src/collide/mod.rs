@@ -230,6 +230,22 @@ pub struct ParticleStep {
     pub velocity_is_average: bool,
 }
 
+impl ParticleStep {
+    /// The step's average velocity `(x(t + dt) - x(t)) / dt` (m/s): the stored velocity
+    /// itself when the integrator's stored velocity is the average, since the difference of
+    /// rounded f32 positions would add up to `ulp(|x|) / dt` of noise (7e-6 m/s at 4 m and
+    /// 60 Hz, 4e-3 m/s at 1 km).
+    #[must_use]
+    #[inline]
+    pub fn average_velocity(&self) -> Vec3 {
+        if self.velocity_is_average {
+            self.v
+        } else {
+            (self.x - self.x0) / self.dt
+        }
+    }
+}
+
 /// A collision found by [`resolve_interference`] or [`resolve_continuous`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {

@@ -231,6 +231,24 @@ impl ColliderSet {
         }
     }
 
+    /// A set of `colliders` without a grid: every query lists every collider. For
+    /// comparisons (benchmarks, tests of the broad phase); [`ColliderSet::new`] is never
+    /// slower.
+    #[must_use]
+    pub fn without_grid(colliders: Vec<CompiledCollider>) -> Self {
+        let mut set = Self::new(Vec::new(), 0.0);
+        for (i, c) in colliders.iter().enumerate() {
+            let (lo, hi) = c.shape.aabb();
+            if lo.is_finite() && hi.is_finite() {
+                set.bounded.push(i as u32);
+            } else {
+                set.always.push(i as u32);
+            }
+        }
+        set.colliders = colliders;
+        set
+    }
+
     /// The colliders, in order.
     #[must_use]
     pub fn colliders(&self) -> &[CompiledCollider] {
