@@ -13,7 +13,9 @@
 //! curved surface was crossed), it is moved to the closest surface point, so after this stage
 //! no particle is inside a collider (overlapping colliders are resolved one after another; a
 //! push out of one may end inside the next). Works while `v dt < w / 2` for an obstacle of
-//! width `w`; its error is O(dt): particles bounce from slightly off the surface.
+//! width `w`; its error is O(dt): particles bounce from slightly off the surface, and a
+//! particle at rest lies where the replay from `x(t)` left it, up to `|g . n| dt^2` above the
+//! surface (2.7 mm at 60 Hz; continuous detection puts it on the surface).
 
 use glam::Vec3;
 
