@@ -229,12 +229,19 @@ impl Simulation {
             .map_or(settings.stiffness_rates(), |r| {
                 r.max(settings.stiffness_rates())
             });
-        Some(Stability::assess(
+        let mut verdict = Stability::assess(
             settings.integrator,
             settings.substeps,
             self.config.dt,
             rates,
-        ))
+        );
+        // Fixed collision time stepping runs at least one substep per collision step.
+        let collision_steps = settings.collision.collision_steps(self.config.dt);
+        if collision_steps > verdict.substeps {
+            verdict.substeps = collision_steps;
+            verdict.substep_dt = self.config.dt / f64::from(collision_steps);
+        }
+        Some(verdict)
     }
 
     /// Feeds a frame's time to the fixed-step accumulator and runs the steps that are due, at

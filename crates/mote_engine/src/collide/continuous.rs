@@ -122,8 +122,7 @@ pub fn resolve_continuous(
         let tolerance = 1e-5_f32.max(4e-7 * start.abs().max_element());
         let mut best: Option<Best> = None;
         for (k, set) in sets.iter().enumerate() {
-            set.candidates(start - reach, start + reach, scratch);
-            for &i in scratch.iter() {
+            for &i in set.candidates(start - reach, start + reach, scratch) {
                 let c = &set.colliders()[i as usize];
                 let shift = c.velocity * (p.lag + rem);
                 let rel = path_of(start + shift, w - c.velocity, accel);
@@ -208,8 +207,7 @@ pub fn resolve_continuous(
 /// velocity into that surface (relative to the collider).
 pub fn push_out(sets: &[&ColliderSet], p: &mut ParticleStep, scratch: &mut Vec<u32>) {
     for set in sets {
-        set.candidates(p.x, p.x, scratch);
-        for &i in scratch.iter() {
+        for &i in set.candidates(p.x, p.x, scratch) {
             let c = &set.colliders()[i as usize];
             let shift = c.velocity * p.lag;
             let xr = p.x + shift;

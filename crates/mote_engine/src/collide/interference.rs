@@ -70,8 +70,7 @@ pub fn resolve_interference(
     let reach = Vec3::splat((p.x - p.x0).length());
     let (lo, hi) = (p.x0.min(p.x) - reach, p.x0.max(p.x) + reach);
     for set in sets {
-        set.candidates(lo, hi, scratch);
-        for &i in scratch.iter() {
+        for &i in set.candidates(lo, hi, scratch) {
             let c = &set.colliders()[i as usize];
             // Into the collider's frame at the end of the whole step.
             let shift = c.velocity * p.lag;
@@ -80,8 +79,27 @@ pub fn resolve_interference(
                 continue;
             }
             let x0r = p.x0 + c.velocity * (p.lag + p.dt);
-            let entry = entry_point(&c.shape, x0r, xr);
-            let n = c.shape.normal(entry);
+            let (n, entry) = match &c.shape {
+                // A plane's normal is the same everywhere: its crossing is needed only to
+                // stick or kill there, and is linear.
+                Shape::Plane(pl) => {
+                    let entry = if c.material.on_hit == OnHit::Bounce {
+                        xr
+                    } else {
+                        let (a, b) = (pl.signed_distance(x0r), pl.signed_distance(xr));
+                        if a > 0.0 {
+                            x0r + (a / (a - b)) * (xr - x0r)
+                        } else {
+                            xr
+                        }
+                    };
+                    (pl.normal, entry)
+                }
+                shape => {
+                    let entry = entry_point(shape, x0r, xr);
+                    (shape.normal(entry), entry)
+                }
+            };
             let avg = p.average_velocity();
             let after = c.velocity + collision_response(avg - c.velocity, n, &c.material);
             let before = p.v;

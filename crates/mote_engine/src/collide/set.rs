@@ -199,6 +199,8 @@ pub struct ColliderSet {
     always: Vec<u32>,
     /// Bounded colliders (listed in the grid when there is one).
     bounded: Vec<u32>,
+    /// Every index, in order: the candidates when there is no grid.
+    all: Vec<u32>,
     grid: Option<Grid>,
 }
 
@@ -224,6 +226,7 @@ impl ColliderSet {
             grid
         });
         Self {
+            all: (0..colliders.len() as u32).collect(),
             colliders,
             always,
             bounded,
@@ -245,6 +248,7 @@ impl ColliderSet {
                 set.always.push(i as u32);
             }
         }
+        set.all = (0..colliders.len() as u32).collect();
         set.colliders = colliders;
         set
     }
@@ -281,19 +285,20 @@ impl ColliderSet {
         })
     }
 
-    /// Writes into `out` (cleared first), in increasing order and once each, the indices of
-    /// the colliders that may touch the box `[lo, hi]` (m): every unbounded one, and the
-    /// bounded ones listed in the grid cells the box overlaps (all of them without a grid, or
-    /// when the box covers more than [`MAX_QUERY_CELLS`] cells).
-    pub fn candidates(&self, lo: Vec3, hi: Vec3, out: &mut Vec<u32>) {
+    /// The indices, in increasing order and once each, of the colliders that may touch the
+    /// box `[lo, hi]` (m): every unbounded one, and the bounded ones listed in the grid cells
+    /// the box overlaps (all of them when the box covers more than [`MAX_QUERY_CELLS`]
+    /// cells). Without a grid, every collider (no copy); with one, the list is built in
+    /// `scratch`.
+    pub fn candidates<'a>(&'a self, lo: Vec3, hi: Vec3, scratch: &'a mut Vec<u32>) -> &'a [u32] {
+        let Some(grid) = &self.grid else {
+            return &self.all;
+        };
+        let out = scratch;
         out.clear();
         out.extend_from_slice(&self.always);
-        let Some(grid) = &self.grid else {
-            out.extend_from_slice(&self.bounded);
-            return;
-        };
         let Some((r0, r1)) = grid.range(lo, hi) else {
-            return;
+            return out;
         };
         let cells = (0..3).map(|k| r1[k] - r0[k] + 1).product::<usize>();
         if cells > MAX_QUERY_CELLS {
@@ -313,6 +318,7 @@ impl ColliderSet {
             out.sort_unstable();
             out.dedup();
         }
+        out
     }
 }
 
@@ -366,7 +372,7 @@ mod tests {
         for _ in 0..500 {
             let c = Vec3::new(rnd() * 24.0 - 2.0, rnd() * 7.0 - 1.0, rnd() * 24.0 - 2.0);
             let h = Vec3::splat(rnd() * 0.8);
-            set.candidates(c - h, c + h, &mut out);
+            let out = set.candidates(c - h, c + h, &mut out).to_vec();
             assert!(out.contains(&0), "the plane is always a candidate");
             for (i, col) in cs.iter().enumerate().skip(1) {
                 let (lo, hi) = col.shape.aabb();
@@ -393,8 +399,8 @@ mod tests {
         let set = ColliderSet::new((0..3).map(|i| ball(i, Vec3::X * i as f32)).collect(), 0.1);
         assert!(!set.has_grid());
         let mut out = Vec::new();
-        set.candidates(Vec3::splat(100.0), Vec3::splat(101.0), &mut out);
-        assert_eq!(out, vec![0, 1, 2]);
+        let out = set.candidates(Vec3::splat(100.0), Vec3::splat(101.0), &mut out);
+        assert_eq!(out, &[0, 1, 2]);
     }
 
     /// The slope bound of a heightfield bounds its gradient everywhere (so conservative
