@@ -55,6 +55,13 @@ pub fn entry_point(shape: &Shape, x0: Vec3, x: Vec3) -> Vec3 {
     inside
 }
 
+/// How close to a sticky surface counts as touching it (m): 10 um, or 4e-7 of the
+/// coordinates' size far from the origin (a few f32 ulps).
+#[inline]
+fn touch_tolerance(x: Vec3) -> f32 {
+    1e-5_f32.max(4e-7 * x.abs().max_element())
+}
+
 /// Implementation 1 for one particle against `sets`, in order (each set's candidates in
 /// index order). `scratch` holds candidate lists; `hit` receives each collision. Returns
 /// whether a [`OnHit::Kill`] collider was hit (the particle then stops there).
@@ -75,11 +82,16 @@ pub fn resolve_interference(
             // Into the collider's frame at the end of the whole step.
             let shift = c.velocity * p.lag;
             let xr = p.x + shift;
-            if c.shape.signed_distance(xr) >= 0.0 {
+            let x0r = p.x0 + c.velocity * (p.lag + p.dt);
+            // A particle stuck on a sticky surface lies on it (`phi = 0`) and may move along
+            // it (gravity on a wall): touching at the start holds it there.
+            let stuck = c.material.on_hit == OnHit::Stick
+                && c.shape.signed_distance(x0r) <= touch_tolerance(x0r);
+            if c.shape.signed_distance(xr) >= 0.0 && !stuck {
                 continue;
             }
-            let x0r = p.x0 + c.velocity * (p.lag + p.dt);
             let (n, entry) = match &c.shape {
+                _ if stuck => (c.shape.normal(x0r), x0r),
                 // A plane's normal is the same everywhere: its crossing is needed only to
                 // stick or kill there, and is linear.
                 Shape::Plane(pl) => {
@@ -101,7 +113,11 @@ pub fn resolve_interference(
                 }
             };
             let avg = p.average_velocity();
-            let after = c.velocity + collision_response(avg - c.velocity, n, &c.material);
+            let after = if c.material.on_hit == OnHit::Stick {
+                c.velocity
+            } else {
+                c.velocity + collision_response(avg - c.velocity, n, &c.material)
+            };
             let before = p.v;
             if p.velocity_is_average {
                 p.v = after;

@@ -58,7 +58,7 @@ pub use solids::{
 };
 pub use world::{
     Collider, ColliderMotion, ColliderState, CollisionEvent, CollisionEvents, WorldColliders,
-    anchor, move_colliders, translate, update_world_colliders,
+    anchor, checked_shape, move_colliders, translate, update_world_colliders,
 };
 
 use bevy_ecs::prelude::*;
@@ -315,6 +315,11 @@ pub fn collide_particles(
                     };
                     let with_world = params.collision.world_colliders && !world_set.is_empty();
                     if dt <= 0.0 || (params.colliders.is_empty() && !with_world) {
+                        continue;
+                    }
+                    // Non-finite state is the lifecycle stage's to remove and count; a
+                    // collision must not launder it into a finite position.
+                    if !(x.0.is_finite() && x0.0.is_finite() && v.0.is_finite()) {
                         continue;
                     }
                     let (substep, substeps) = (

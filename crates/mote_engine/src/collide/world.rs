@@ -116,13 +116,70 @@ pub fn translate(shape: &mut Shape, d: Vec3) {
     }
 }
 
+/// A shape ready for the collide stage: plane normals and box rotations normalised; `None`
+/// (with the reason) when it is not usable: a non-finite value, a zero normal, rotation or
+/// cell, a non-positive radius or half extent, or a heightfield whose heights do not fill its
+/// grid.
+pub fn checked_shape(shape: &Shape) -> Result<Shape, String> {
+    let (lo, hi) = shape.aabb();
+    if !anchor(shape).is_finite() || lo.is_nan() || hi.is_nan() {
+        return Err("a value is not finite".into());
+    }
+    let mut out = shape.clone();
+    match &mut out {
+        Shape::Plane(p) => {
+            let n = p.normal.as_dvec3();
+            let len = n.length();
+            if !(len > 0.0 && len.is_finite() && p.offset.is_finite()) {
+                return Err(format!("plane normal {} is not a direction", p.normal));
+            }
+            p.normal = (n / len).as_vec3();
+            p.offset = (f64::from(p.offset) / len) as f32;
+        }
+        Shape::Sphere(s) if !(s.radius > 0.0 && s.radius.is_finite()) => {
+            return Err(format!("sphere radius {} is not > 0", s.radius));
+        }
+        Shape::Sphere(_) => {}
+        Shape::Box(b) => {
+            if !(b.half_extents.min_element() > 0.0 && b.half_extents.is_finite()) {
+                return Err(format!("box half extents {} are not > 0", b.half_extents));
+            }
+            if !b.rotation.is_finite() || b.rotation.length_squared() < 1e-12 {
+                return Err(format!("box rotation {} is not a rotation", b.rotation));
+            }
+            b.rotation = b.rotation.normalize();
+        }
+        Shape::Capsule(c) if !(c.radius > 0.0 && c.radius.is_finite()) => {
+            return Err(format!("capsule radius {} is not > 0", c.radius));
+        }
+        Shape::Capsule(_) => {}
+        Shape::Heightfield(h) => {
+            let want = (h.nx + 1) * (h.nz + 1);
+            if h.nx == 0 || h.nz == 0 || h.heights.len() != want {
+                return Err(format!(
+                    "a {}x{} heightfield needs {want} heights (got {})",
+                    h.nx,
+                    h.nz,
+                    h.heights.len()
+                ));
+            }
+            if !(h.cell > 0.0 && h.cell.is_finite()) || h.heights.iter().any(|v| !v.is_finite()) {
+                return Err("heightfield cell must be > 0 and heights finite".into());
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// The collider entities compiled for the collide stage (rebuilt when they change).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct WorldColliders {
-    /// The colliders and their broad phase.
+    /// The colliders and their broad phase, in entity order (so results do not depend on
+    /// how bevy stores the entities).
     pub set: ColliderSet,
-    /// Collider entities left out because their shape or velocity is not finite.
-    pub invalid: Vec<Entity>,
+    /// Collider entities left out, and why ([`checked_shape`], or a velocity that is not
+    /// finite). Never silently: check this after spawning colliders from untrusted data.
+    pub invalid: Vec<(Entity, String)>,
 }
 
 /// One collision of a particle.
@@ -213,22 +270,33 @@ pub fn update_world_colliders(
     }
     let mut list = Vec::with_capacity(count);
     world.invalid.clear();
-    for (entity, c, state) in &colliders {
-        let (lo, hi) = c.shape.aabb();
-        let finite = anchor(&c.shape).is_finite()
-            && state.velocity.is_finite()
-            && !lo.is_nan()
-            && !hi.is_nan();
-        if !finite {
-            world.invalid.push(entity);
+    let mut entities: Vec<Entity> = colliders.iter().map(|(e, ..)| e).collect();
+    entities.sort_unstable();
+    for entity in entities {
+        let Ok((_, c, state)) = colliders.get(entity) else {
+            continue;
+        };
+        if !state.velocity.is_finite() {
+            world
+                .invalid
+                .push((entity, format!("velocity {} is not finite", state.velocity)));
             continue;
         }
-        list.push(CompiledCollider::new(
-            c.shape.clone(),
-            c.material,
-            state.velocity,
-            ColliderId::Entity(entity),
-        ));
+        let mut v = crate::validate::Validator::new();
+        v.field("material", |v| c.material.validate(v));
+        if let Err(e) = v.finish() {
+            world.invalid.push((entity, e.to_string()));
+            continue;
+        }
+        match checked_shape(&c.shape) {
+            Ok(shape) => list.push(CompiledCollider::new(
+                shape,
+                c.material,
+                state.velocity,
+                ColliderId::Entity(entity),
+            )),
+            Err(why) => world.invalid.push((entity, why)),
+        }
     }
     world.set = ColliderSet::new(list, dt);
 }
