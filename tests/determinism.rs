@@ -93,3 +93,52 @@ fn implicit_and_substepped_methods_are_deterministic_across_threads() {
         );
     }
 }
+
+/// Collisions are deterministic across threads too: 12000 particles falling through the
+/// benchmark's 1000 sphere pegs (collider entities, grid broad phase) plus a box moving
+/// through them, by continuous detection with events on: after 30 steps the state hash and
+/// the last step's collision events are identical on one thread and on the pool.
+fn peg_run(parallel: bool) -> (u64, Vec<mote::CollisionEvent>) {
+    use mote::collide::shapes::BoxShape;
+    let mut sim = mote_bench::colliders::peg_simulation(
+        mote_bench::colliders::PegMode::GridContinuous,
+        12_000,
+        parallel,
+    );
+    let mut q = sim.world_mut().query::<&mut mote::Effect>();
+    for mut effect in q.iter_mut(sim.world_mut()) {
+        let mut s = effect.settings().clone();
+        s.collision.events = true;
+        effect.set_settings(s).expect("valid");
+    }
+    sim.world_mut().spawn(
+        mote::Collider::new(
+            BoxShape {
+                center: Vec3::new(-2.5, 1.0, 0.0),
+                half_extents: Vec3::new(0.3, 1.0, 2.0),
+                rotation: glam::Quat::IDENTITY,
+            },
+            mote::Material::default(),
+        )
+        .with_velocity(Vec3::new(3.0, 0.0, 0.0)),
+    );
+    for _ in 0..30 {
+        sim.step();
+    }
+    let events = sim
+        .world()
+        .resource::<mote::CollisionEvents>()
+        .events
+        .clone();
+    (state_hash(sim.world_mut()), events)
+}
+
+#[test]
+fn collisions_are_deterministic_across_threads() {
+    mote::parallel::init_compute_pool();
+    let serial = peg_run(false);
+    let parallel = peg_run(true);
+    assert!(serial.1.len() > 100, "{} events", serial.1.len());
+    assert_eq!(serial.0, parallel.0, "state hash");
+    assert_eq!(serial.1, parallel.1, "events");
+}

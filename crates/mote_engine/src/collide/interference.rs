@@ -74,10 +74,14 @@ pub fn resolve_interference(
     // A replay off a static collider lies within |x - x0| of x0 (a response never speeds up
     // the relative motion); one off a moving collider can land farther, and the colliders
     // tested after it are still those near the step.
-    let reach = Vec3::splat((p.x - p.x0).length());
-    let (lo, hi) = (p.x0.min(p.x) - reach, p.x0.max(p.x) + reach);
     for set in sets {
-        for &i in set.candidates(lo, hi, scratch) {
+        let candidates = if set.has_grid() {
+            let reach = Vec3::splat((p.x - p.x0).length());
+            set.candidates(p.x0 - reach, p.x0 + reach, scratch)
+        } else {
+            set.all()
+        };
+        for &i in candidates {
             let c = &set.colliders()[i as usize];
             // Into the collider's frame at the end of the whole step.
             let shift = c.velocity * p.lag;
@@ -87,7 +91,15 @@ pub fn resolve_interference(
             // it (gravity on a wall): touching at the start holds it there.
             let stuck = c.material.on_hit == OnHit::Stick
                 && c.shape.signed_distance(x0r) <= touch_tolerance(x0r);
-            if c.shape.signed_distance(xr) >= 0.0 && !stuck {
+            // Written `!(phi < 0)`: a NaN position is never inside (the lifecycle stage
+            // removes and counts it; a replay must not turn it finite). The plane, the
+            // commonest collider (the ground), inline.
+            let phi = match &c.shape {
+                Shape::Plane(pl) => pl.signed_distance(xr),
+                shape => shape.signed_distance(xr),
+            };
+            let inside = phi < 0.0;
+            if !inside && !stuck {
                 continue;
             }
             let (n, entry) = match &c.shape {

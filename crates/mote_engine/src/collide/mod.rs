@@ -21,7 +21,7 @@
 //!   crosses a thin wall between two steps unseen.
 //! - [`Detection::Continuous`]: the trajectory over the step against every collider near it,
 //!   advanced to the earliest exact time of impact, responded, and continued, up to
-//!   [`CollisionSettings::max_impacts`]. No tunnelling.
+//!   [`CollisionSettings::max_impacts`] (see `continuous.rs`). No tunnelling.
 //!
 //! Fixed collision time stepping ([`CollisionSettings::dt_collision`]) splits each step into
 //! collision steps no longer than `dt_collision`, each integrated and collided.
@@ -33,7 +33,8 @@
 //! `g (sin(theta) - mu_k cos(theta))`.
 //!
 //! After this stage no particle is inside a static collider (a particle left inside is moved
-//! to the closest surface point).
+//! to the closest surface point), except where two colliders overlap: each is resolved in
+//! turn, and the push out of one may end inside the other.
 
 mod continuous;
 mod interference;
@@ -263,10 +264,71 @@ pub struct Hit {
     pub on_hit: OnHit,
 }
 
+/// What the collide stage needs of one effect in the current substep, worked out once per run
+/// of its particles (they sit together in their table) rather than once per particle.
+#[derive(Clone, Copy)]
+struct EffectPlan<'a> {
+    effect: EffectId,
+    /// `None`: the effect does not collide in this substep.
+    sets: Option<(&'a ColliderSet, Option<&'a ColliderSet>)>,
+    dt: f32,
+    lag: f32,
+    offset: f32,
+    velocity_is_average: bool,
+    collision: CollisionSettings,
+}
+
+impl<'a> EffectPlan<'a> {
+    fn new(
+        effect: EffectId,
+        params: Option<&'a crate::effect::EffectParams>,
+        passes: &IntegrationPasses,
+        world: &'a ColliderSet,
+    ) -> Self {
+        let mut plan = Self {
+            effect,
+            sets: None,
+            dt: 0.0,
+            lag: 0.0,
+            offset: 0.0,
+            velocity_is_average: true,
+            collision: CollisionSettings::default(),
+        };
+        let Some(params) = params else {
+            return plan;
+        };
+        // The effect's (sub)step length, if it steps in this substep.
+        let Some(dt) = passes.steps(effect.index()) else {
+            return plan;
+        };
+        let world = (params.collision.world_colliders && !world.is_empty()).then_some(world);
+        if dt <= 0.0 || (params.colliders.is_empty() && world.is_none()) {
+            return plan;
+        }
+        let substeps = passes.effect(effect.index()).map_or(1, |p| p.substeps);
+        if passes.in_step {
+            plan.lag = substeps.saturating_sub(passes.substep + 1) as f32 * dt;
+            plan.offset = passes.substep as f32 * dt;
+        }
+        plan.sets = Some((&params.colliders, world));
+        plan.dt = dt;
+        plan.velocity_is_average = params.integrator.velocity_is_average();
+        plan.collision = params.collision;
+        plan
+    }
+}
+
+/// Per-thread findings of the collide stage: events, and particles killed by a collider.
+#[derive(Default)]
+pub struct CollideScratch {
+    events: Vec<CollisionEvent>,
+    killed: Vec<Entity>,
+}
+
 /// Collide stage, built-in part. Reads previous position and the effect's and world's
 /// colliders; writes position and velocity (and, for particles killed by a collider, age: set
 /// to infinity so the lifecycle stage despawns them as expired), and collision events.
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 pub fn collide_particles(
     mut q: Query<(
         Entity,
@@ -274,14 +336,14 @@ pub fn collide_particles(
         &PreviousPosition,
         &mut Velocity,
         &EffectId,
-        &mut Age,
     )>,
+    mut ages: Query<&mut Age>,
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
     world: Res<WorldColliders>,
     mut events: ResMut<CollisionEvents>,
-    mut found: Local<Parallel<Vec<CollisionEvent>>>,
+    mut found: Local<Parallel<CollideScratch>>,
 ) {
     let table = &*table;
     let passes = &*passes;
@@ -294,105 +356,92 @@ pub fn collide_particles(
         return;
     }
     let found_ref = &*found;
-    for_each_table!(q, |(entities, mut xs, x0s, mut vs, effects, mut ages)| {
-        let data = ((entities, &mut *xs), x0s, &mut *vs, effects, &mut *ages);
-        par_for_slices(
-            par.parallel,
-            data,
-            |((entities, xs), x0s, vs, effects, ages)| {
-                let mut lookup = table.lookup();
-                let mut scratch = Vec::new();
-                let mut local = Vec::new();
-                let items = entities.iter().zip(xs.iter_mut()).zip(x0s);
-                let rest = vs.iter_mut().zip(effects).zip(ages.iter_mut());
-                for (((entity, x), x0), ((v, e), age)) in items.zip(rest) {
-                    let Some(params) = lookup.params(*e) else {
-                        continue;
-                    };
-                    // The effect's (sub)step length, if it steps in this substep.
-                    let Some(dt) = passes.steps(e.index()) else {
-                        continue;
-                    };
-                    let with_world = params.collision.world_colliders && !world_set.is_empty();
-                    if dt <= 0.0 || (params.colliders.is_empty() && !with_world) {
-                        continue;
+    for_each_table!(q, |(entities, mut xs, x0s, mut vs, effects)| {
+        let data = (entities, &mut *xs, x0s, &mut *vs, effects);
+        par_for_slices(par.parallel, data, |(entities, xs, x0s, vs, effects)| {
+            let mut lookup = table.lookup();
+            let mut scratch = Vec::new();
+            let mut local = CollideScratch::default();
+            let mut plan: Option<EffectPlan> = None;
+            let items = entities.iter().zip(xs.iter_mut()).zip(x0s);
+            for (((entity, x), x0), (v, e)) in items.zip(vs.iter_mut().zip(effects)) {
+                let plan = match plan {
+                    Some(p) if p.effect == *e => p,
+                    _ => *plan.insert(EffectPlan::new(*e, lookup.params(*e), passes, world_set)),
+                };
+                let Some((own, world)) = plan.sets else {
+                    continue;
+                };
+                let mut step = ParticleStep {
+                    x0: x0.0,
+                    x: x.0,
+                    v: v.0,
+                    dt: plan.dt,
+                    lag: plan.lag,
+                    velocity_is_average: plan.velocity_is_average,
+                };
+                let both = [own, world.unwrap_or(own)];
+                let sets: &[&ColliderSet] = if world.is_some() { &both } else { &both[..1] };
+                let record = plan.collision.events;
+                let events = &mut local.events;
+                let mut hit = |h: Hit| {
+                    if record {
+                        events.push(CollisionEvent {
+                            particle: *entity,
+                            effect: *e,
+                            collider: h.collider,
+                            time: plan.offset + h.time,
+                            point: h.point,
+                            normal: h.normal,
+                            dv: h.dv,
+                            outcome: h.on_hit,
+                        });
+                    }
+                };
+                let killed = match plan.collision.detection {
+                    Detection::Interference => {
+                        resolve_interference(sets, &mut step, &mut scratch, &mut hit)
                     }
                     // Non-finite state is the lifecycle stage's to remove and count; a
                     // collision must not launder it into a finite position.
-                    if !(x.0.is_finite() && x0.0.is_finite() && v.0.is_finite()) {
-                        continue;
+                    Detection::Continuous
+                        if !(x.0.is_finite() && x0.0.is_finite() && v.0.is_finite()) =>
+                    {
+                        false
                     }
-                    let (substep, substeps) = (
-                        passes.substep,
-                        passes.effect(e.index()).map_or(1, |p| p.substeps),
-                    );
-                    let remaining = substeps.saturating_sub(substep + 1);
-                    let lag = if passes.in_step {
-                        remaining as f32 * dt
-                    } else {
-                        0.0
-                    };
-                    let offset = if passes.in_step {
-                        substep as f32 * dt
-                    } else {
-                        0.0
-                    };
-                    let mut step = ParticleStep {
-                        x0: x0.0,
-                        x: x.0,
-                        v: v.0,
-                        dt,
-                        lag,
-                        velocity_is_average: params.integrator.velocity_is_average(),
-                    };
-                    let both = [&params.colliders, world_set];
-                    let sets: &[&ColliderSet] = if with_world { &both } else { &both[..1] };
-                    let record = params.collision.events;
-                    let mut hit = |h: Hit| {
-                        if record {
-                            local.push(CollisionEvent {
-                                particle: *entity,
-                                effect: *e,
-                                collider: h.collider,
-                                time: offset + h.time,
-                                point: h.point,
-                                normal: h.normal,
-                                dv: h.dv,
-                                outcome: h.on_hit,
-                            });
-                        }
-                    };
-                    let killed = match params.collision.detection {
-                        Detection::Interference => {
-                            resolve_interference(sets, &mut step, &mut scratch, &mut hit)
-                        }
-                        Detection::Continuous => resolve_continuous(
-                            sets,
-                            &mut step,
-                            params.collision.max_impacts,
-                            &mut scratch,
-                            &mut hit,
-                        ),
-                    };
-                    if step.x != x.0 {
-                        x.0 = step.x;
-                    }
-                    if step.v != v.0 {
-                        v.0 = step.v;
-                    }
-                    if killed {
-                        age.0 = f64::INFINITY;
-                    }
+                    Detection::Continuous => resolve_continuous(
+                        sets,
+                        &mut step,
+                        plan.collision.max_impacts,
+                        &mut scratch,
+                        &mut hit,
+                    ),
+                };
+                if step.x != x.0 {
+                    x.0 = step.x;
                 }
-                if !local.is_empty() {
-                    found_ref.borrow_local_mut().append(&mut local);
+                if step.v != v.0 {
+                    v.0 = step.v;
                 }
-            },
-        );
+                if killed {
+                    local.killed.push(*entity);
+                }
+            }
+            if !local.events.is_empty() || !local.killed.is_empty() {
+                let mut mine = found_ref.borrow_local_mut();
+                mine.events.append(&mut local.events);
+                mine.killed.append(&mut local.killed);
+            }
+        });
     });
     let before = events.events.len();
-    for list in found.iter_mut() {
-        events.events.append(list);
+    for scratch in found.iter_mut() {
+        events.events.append(&mut scratch.events);
+        for entity in scratch.killed.drain(..) {
+            if let Ok(mut age) = ages.get_mut(entity) {
+                age.0 = f64::INFINITY;
+            }
+        }
     }
     if events.events.len() > before {
         events.events.sort_by(|a, b| {

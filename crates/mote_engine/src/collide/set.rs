@@ -253,6 +253,13 @@ impl ColliderSet {
         set
     }
 
+    /// Every collider's index, in order.
+    #[must_use]
+    #[inline]
+    pub fn all(&self) -> &[u32] {
+        &self.all
+    }
+
     /// The colliders, in order.
     #[must_use]
     pub fn colliders(&self) -> &[CompiledCollider] {
