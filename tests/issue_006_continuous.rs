@@ -183,6 +183,40 @@ fn thin_wall(eps: f32) -> ColliderSettings {
 /// `-0.005 - eps 100 (dt - t1)`; it never crosses over 10 steps. Interference: the candidate
 /// `x0 + v dt = 0.667` is beyond the wall and outside it, so nothing is detected (the notes'
 /// `v dt < w / 2` is violated 333 times over).
+/// Checks an impact event of the linear path `x0 + v t` against the analytic time `t` (normal
+/// speed `s`) and point `x0 + v t`: the time within [`linear_toi_tolerance`], the point within
+/// `|v|` times that plus the position's own rounding (`2 EPS |x|`). Returns the errors as
+/// fractions of their tolerances, the position scale and the point tolerance.
+#[track_caller]
+fn check_linear_impact(
+    e: &CollisionEvent,
+    x0: Vec3,
+    v: Vec3,
+    t: f64,
+    s: f64,
+) -> (f64, f64, f64, f64) {
+    let scale_x = d(x0)
+        .abs()
+        .max_element()
+        .max((d(x0) + DT * d(v)).abs().max_element());
+    let tol_t = linear_toi_tolerance(scale_x, s.abs(), t);
+    let err_t = (f64::from(e.time) - t).abs();
+    assert!(
+        err_t <= tol_t,
+        "from {x0} at {v}: time {} s, want {t} s (error {err_t:e} > {tol_t:e})",
+        e.time
+    );
+    let want = d(x0) + d(v) * t;
+    let tol_x = d(v).length() * tol_t + 2.0 * EPS * scale_x;
+    let err_x = (d(e.point) - want).abs().max_element();
+    assert!(
+        err_x <= tol_x,
+        "from {x0} at {v}: point {}, want {want} (error {err_x:e} > {tol_x:e})",
+        e.point
+    );
+    (err_t / tol_t, err_x / tol_x, scale_x, tol_x)
+}
+
 #[test]
 fn a_fast_particle_never_tunnels_through_a_thin_wall_with_continuous_detection() {
     let eps = 0.5_f32;
@@ -450,29 +484,9 @@ fn impact_time_and_point_on_a_plane_are_the_analytic_root() {
     for (&(x0, v, t, s), &p) in shots.iter().zip(&ps) {
         let e = first_event(&list, p).expect("every shot hits the plane");
         assert_eq!(e.collider, ColliderId::Effect(0));
-        let scale_x = d(x0)
-            .abs()
-            .max_element()
-            .max((d(x0) + DT * d(v)).abs().max_element());
-        let tol_t = linear_toi_tolerance(scale_x, s.abs(), t);
-        let err_t = (f64::from(e.time) - t).abs();
-        worst_t = worst_t.max(err_t / tol_t);
-        assert!(
-            err_t <= tol_t,
-            "from {x0} at {v}: time {} s, want {t} s (error {err_t:e} > {tol_t:e})",
-            e.time
-        );
-        // The point: the path at the event's time, off the analytic one by |v| times the
-        // time tolerance plus the position's own rounding (EPS |x|).
-        let want = d(x0) + d(v) * t;
-        let tol_x = d(v).length() * tol_t + 2.0 * EPS * scale_x;
-        let err_x = (d(e.point) - want).abs().max_element();
-        worst_x = worst_x.max(err_x / tol_x);
-        assert!(
-            err_x <= tol_x,
-            "from {x0} at {v}: point {}, want {want} (error {err_x:e} > {tol_x:e})",
-            e.point
-        );
+        let (ratio_t, ratio_x, scale_x, _) = check_linear_impact(&e, x0, v, t, s);
+        worst_t = worst_t.max(ratio_t);
+        worst_x = worst_x.max(ratio_x);
         // Unit normal: two roundings of the normalisation (< 2 EPS per component).
         assert!((d(e.normal) - n).abs().max_element() <= 2.0 * EPS);
         // dv = -(1 + eps) vN, on the average velocity (rounding 2 EPS |x| / dt per component,
@@ -553,27 +567,9 @@ fn impact_time_and_point_on_a_sphere_are_the_analytic_root() {
     let (mut worst_t, mut worst_x) = (0.0_f64, 0.0_f64);
     for (&(x0, v, t, s, normal), &p) in shots.iter().zip(&ps) {
         let e = first_event(&list, p).expect("every shot hits the sphere");
-        let scale_x = d(x0)
-            .abs()
-            .max_element()
-            .max((d(x0) + DT * d(v)).abs().max_element());
-        let tol_t = linear_toi_tolerance(scale_x, s.abs(), t);
-        let err_t = (f64::from(e.time) - t).abs();
-        worst_t = worst_t.max(err_t / tol_t);
-        assert!(
-            err_t <= tol_t,
-            "from {x0} at {v}: time {} s, want {t} s (error {err_t:e} > {tol_t:e})",
-            e.time
-        );
-        let want = d(x0) + d(v) * t;
-        let tol_x = d(v).length() * tol_t + 2.0 * EPS * scale_x;
-        let err_x = (d(e.point) - want).abs().max_element();
-        worst_x = worst_x.max(err_x / tol_x);
-        assert!(
-            err_x <= tol_x,
-            "from {x0} at {v}: point {}, want {want} (error {err_x:e} > {tol_x:e})",
-            e.point
-        );
+        let (ratio_t, ratio_x, _, tol_x) = check_linear_impact(&e, x0, v, t, s);
+        worst_t = worst_t.max(ratio_t);
+        worst_x = worst_x.max(ratio_x);
         // The normal at the point: the point's error over the radius, plus rounding.
         let tol_n = tol_x / f64::from(r) + 4.0 * EPS;
         assert!(
