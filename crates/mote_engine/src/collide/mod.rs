@@ -276,6 +276,11 @@ struct EffectPlan<'a> {
     offset: f32,
     velocity_is_average: bool,
     collision: CollisionSettings,
+    /// The effect's colliders when they are all static, non-sticky planes (a sticky one also
+    /// holds particles that merely touch it), it ignores the world's, and
+    /// detection is by interference: a particle outside every plane at the end of its step
+    /// is untouched, found with one dot product per plane (the common case: the ground).
+    planes_only: Option<&'a [CompiledCollider]>,
 }
 
 impl<'a> EffectPlan<'a> {
@@ -293,6 +298,7 @@ impl<'a> EffectPlan<'a> {
             offset: 0.0,
             velocity_is_average: true,
             collision: CollisionSettings::default(),
+            planes_only: None,
         };
         let Some(params) = params else {
             return plan;
@@ -314,7 +320,28 @@ impl<'a> EffectPlan<'a> {
         plan.dt = dt;
         plan.velocity_is_average = params.integrator.velocity_is_average();
         plan.collision = params.collision;
+        let static_planes = params.colliders.colliders().iter().all(|c| {
+            matches!(c.shape, shapes::Shape::Plane(_))
+                && c.velocity == Vec3::ZERO
+                && c.material.on_hit != OnHit::Stick
+        });
+        if world.is_none() && static_planes && params.collision.detection == Detection::Interference
+        {
+            plan.planes_only = Some(params.colliders.colliders());
+        }
         plan
+    }
+
+    /// Whether the particle ending its step at `x` is outside every plane of a planes-only
+    /// effect (a NaN position counts as outside, as in [`resolve_interference`]).
+    #[inline]
+    fn clear_of_planes(&self, x: Vec3) -> bool {
+        self.planes_only.is_some_and(|planes| {
+            planes.iter().all(|c| match &c.shape {
+                shapes::Shape::Plane(pl) => pl.signed_distance(x) >= 0.0 || x.is_nan(),
+                _ => false,
+            })
+        })
     }
 }
 
@@ -372,6 +399,9 @@ pub fn collide_particles(
                 let Some((own, world)) = plan.sets else {
                     continue;
                 };
+                if plan.clear_of_planes(x.0) {
+                    continue;
+                }
                 let mut step = ParticleStep {
                     x0: x0.0,
                     x: x.0,
