@@ -48,15 +48,26 @@ impl PlaneSettings {
 
 impl PlaneSettings {
     /// The plane with its normal normalised (and the offset scaled with it, so it is the same
-    /// set of points).
+    /// set of points): [`unit_plane`]. Settings are validated first ([`Self::validate`]
+    /// rejects a zero normal); an unvalidated zero normal gives the ground.
     #[must_use]
     pub fn plane(&self) -> PlaneShape {
-        // In f64: the length of a huge f32 normal would overflow f32.
-        let n = self.normal.as_dvec3();
-        let len = n.length();
-        PlaneShape {
-            normal: (n / len).as_vec3(),
-            offset: (f64::from(self.offset) / len) as f32,
-        }
+        unit_plane(self.normal, self.offset).unwrap_or(PlaneShape {
+            normal: Vec3::Y,
+            offset: 0.0,
+        })
     }
+}
+
+/// The plane `normal . x = offset` with its normal normalised and the offset scaled with it
+/// (the same set of points), computed in f64 (the length of a huge f32 normal would overflow
+/// f32); `None` when the normal is zero or the values are not finite.
+#[must_use]
+pub fn unit_plane(normal: Vec3, offset: f32) -> Option<PlaneShape> {
+    let n = normal.as_dvec3();
+    let len = n.length();
+    (len > 0.0 && len.is_finite() && offset.is_finite()).then(|| PlaneShape {
+        normal: (n / len).as_vec3(),
+        offset: (f64::from(offset) / len) as f32,
+    })
 }

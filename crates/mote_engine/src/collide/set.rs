@@ -46,42 +46,17 @@ pub struct CompiledCollider {
     pub velocity: Vec3,
     /// Who it is (for events).
     pub id: ColliderId,
-    /// Lipschitz constant of the distance that conservative advancement uses: 1 for the exact
-    /// distances; for a heightfield, `sqrt(1 + L^2)` of `y - H(x, z)`, with `L` a bound of the
-    /// terrain's slope `|grad h|`.
-    pub lipschitz: f32,
 }
 
 impl CompiledCollider {
     /// A collider of `shape` and `material` moving at `velocity`.
     #[must_use]
     pub fn new(shape: Shape, material: Material, velocity: Vec3, id: ColliderId) -> Self {
-        let lipschitz = match &shape {
-            Shape::Heightfield(h) => {
-                let node = |i: usize, j: usize| h.heights[j * (h.nx + 1) + i];
-                let (mut lx, mut lz) = (0.0_f32, 0.0_f32);
-                for j in 0..=h.nz {
-                    for i in 0..=h.nx {
-                        if i < h.nx {
-                            lx = lx.max((node(i + 1, j) - node(i, j)).abs());
-                        }
-                        if j < h.nz {
-                            lz = lz.max((node(i, j + 1) - node(i, j)).abs());
-                        }
-                    }
-                }
-                let (lx, lz) = (lx / h.cell, lz / h.cell);
-                // 1e-3 relative slack over the rounding of the bound.
-                (1.0 + lx * lx + lz * lz).sqrt() * 1.001
-            }
-            _ => 1.0,
-        };
         Self {
             shape,
             material,
             velocity,
             id,
-            lipschitz,
         }
     }
 
@@ -408,25 +383,5 @@ mod tests {
         let mut out = Vec::new();
         let out = set.candidates(Vec3::splat(100.0), Vec3::splat(101.0), &mut out);
         assert_eq!(out, &[0, 1, 2]);
-    }
-
-    /// The slope bound of a heightfield bounds its gradient everywhere (so conservative
-    /// advancement on `y - H` never steps past the surface).
-    #[test]
-    fn heightfield_lipschitz_bounds_the_slope() {
-        let h = crate::collide::shapes::Heightfield::from_fn(Vec3::ZERO, 0.5, 16, 16, |x, z| {
-            (x * 1.3).sin() + 0.5 * (z * 2.1).cos()
-        });
-        let c = CompiledCollider::new(
-            Shape::Heightfield(h.clone()),
-            Material::default(),
-            Vec3::ZERO,
-            ColliderId::Effect(0),
-        );
-        for i in 0..200 {
-            let (x, z) = (i as f32 * 0.04 + 0.01, (i * 7 % 200) as f32 * 0.04 + 0.01);
-            let g = h.gradient(x, z);
-            assert!((1.0 + g.length_squared()).sqrt() <= c.lipschitz);
-        }
     }
 }

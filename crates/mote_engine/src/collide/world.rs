@@ -128,13 +128,8 @@ pub fn checked_shape(shape: &Shape) -> Result<Shape, String> {
     let mut out = shape.clone();
     match &mut out {
         Shape::Plane(p) => {
-            let n = p.normal.as_dvec3();
-            let len = n.length();
-            if !(len > 0.0 && len.is_finite() && p.offset.is_finite()) {
-                return Err(format!("plane normal {} is not a direction", p.normal));
-            }
-            p.normal = (n / len).as_vec3();
-            p.offset = (f64::from(p.offset) / len) as f32;
+            *p = super::plane::unit_plane(p.normal, p.offset)
+                .ok_or_else(|| format!("plane normal {} is not a direction", p.normal))?;
         }
         Shape::Sphere(s) if !(s.radius > 0.0 && s.radius.is_finite()) => {
             return Err(format!("sphere radius {} is not > 0", s.radius));
