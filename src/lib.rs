@@ -22,6 +22,12 @@ pub use mote_engine::*;
 /// RON presets: parsing, validation with `file:line:col`, the built-in fountain.
 pub use mote_preset as preset;
 
+/// The README's Rust examples, compiled and run as doctests (`cargo test --doc -p mote`), so
+/// that the code a reader copies from it builds and runs.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
+
 /// The names most programs need.
 pub mod prelude {
     pub use mote_engine::{

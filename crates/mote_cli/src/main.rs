@@ -31,8 +31,13 @@ enum Command {
         /// Write particle states as CSV (`step,time,id,x,y,z,vx,vy,vz,mass,age`).
         #[arg(long, value_name = "FILE.csv")]
         dump: Option<PathBuf>,
-        /// With --dump: write every K-th step (default: only the last step).
-        #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+        /// With --dump: write every K-th step (default: only the last step). Requires --dump.
+        #[arg(
+            long,
+            value_name = "K",
+            value_parser = clap::value_parser!(u64).range(1..),
+            requires = "dump"
+        )]
         dump_every: Option<u64>,
     },
     /// Check presets: prints `ok` per valid file, or its errors with file:line:col.
@@ -233,8 +238,10 @@ fn try_run(
 ) -> Result<(), RunError> {
     let (name, settings): (String, EffectSettings) = match &preset {
         Some(path) => (path.display().to_string(), load_preset(path)?),
+        // The copy compiled into the binary, not the file on disk (which may differ or be
+        // absent): say so.
         None => (
-            FOUNTAIN_NAME.to_owned(),
+            format!("built-in fountain (same as {FOUNTAIN_NAME})"),
             parse_preset(FOUNTAIN, FOUNTAIN_NAME)?,
         ),
     };

@@ -1,10 +1,11 @@
-//! Command-line contract: `mote run` with no arguments simulates the built-in fountain and
-//! exits 0; `--dump` writes the CSV header `step,time,id,x,y,z,vx,vy,vz,mass,age` with rows
+//! Command-line contract: `mote run` with no arguments simulates the built-in fountain, says so
+//! (not naming the file it did not read), and exits 0; `--dump-every` without `--dump` is a
+//! usage error; `--dump` writes the CSV header `step,time,id,x,y,z,vx,vy,vz,mass,age` with rows
 //! ordered by step then id; `mote validate` prints `ok` per valid file, names line:col for a
-//! broken one and exits 1, and exits 2 on a usage error; `mote lab integrators` prints every
-//! method's measurements (a JSON array with `--json`), writes a PNG plot, and refuses a bad
-//! `--dt` with exit 1; `mote bench --forces` prints the cloth-spring record and the
-//! mutual-gravity records (JSON lines with `--json`).
+//! broken one (the offending token's, also after a comment line) and exits 1, and exits 2 on a
+//! usage error; `mote lab integrators` prints every method's measurements (a JSON array with
+//! `--json`), writes a PNG plot, and refuses a bad `--dt` with exit 1; `mote bench --forces`
+//! prints the cloth-spring record and the mutual-gravity records (JSON lines with `--json`).
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -143,6 +144,58 @@ fn run_on_a_missing_or_broken_file_fails_cleanly() {
     let out = mote(&["run", "--seconds=-1"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds"));
+}
+
+#[test]
+fn run_without_a_file_says_it_runs_the_built_in_fountain() {
+    // Without a file `mote run` runs the copy compiled into the binary: it must not claim to
+    // have read `assets/presets/fountain.ron`.
+    let out = mote(&["run", "--seconds", "0.1"]);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let preset_line = stdout
+        .lines()
+        .find(|l| l.starts_with("preset"))
+        .unwrap_or_else(|| panic!("no preset line in {stdout}"));
+    assert_eq!(
+        preset_line,
+        "preset     built-in fountain (same as assets/presets/fountain.ron)"
+    );
+    // With a file, the file is named.
+    let path = fountain_path();
+    let out = mote(&["run", &path, "--seconds", "0.1"]);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.lines().any(|l| l == format!("preset     {path}")),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn dump_every_without_dump_is_a_usage_error() {
+    let out = mote(&["run", "--seconds", "0.1", "--dump-every", "10"]);
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // clap names the missing flag and the one that requires it.
+    assert!(stderr.contains("--dump <FILE.csv>"), "{stderr}");
+    assert!(stderr.contains("--dump-every"), "{stderr}");
+    // Nothing was simulated.
+    assert!(out.stdout.is_empty(), "{out:?}");
+}
+
+#[test]
+fn validate_places_a_syntax_error_after_a_comment_line_at_the_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("comment.ron");
+    // Line 2 is a comment (26 characters); line 3 is two spaces then `@@@`: column 3. ron's
+    // cursor stands at the comment's end, 2:27.
+    std::fs::write(&file, "(\n    // line two: 26 chars.\n  @@@\n)\n").unwrap();
+    let file_s = file.display().to_string();
+    let out = mote(&["validate", &file_s]);
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains(&format!("{file_s}:3:3: ")), "{stdout}");
 }
 
 /// The seven keys every method's object of `mote lab integrators --json` has.

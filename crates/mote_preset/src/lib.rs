@@ -156,24 +156,99 @@ pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, Preset
     Ok(settings)
 }
 
-/// ron reports some errors at the cursor before the blanks that precede the offending value:
-/// move forward over them so the column is the value's own.
+/// ron's whitespace (`ron::parse::is_whitespace_char`, which is not public).
+fn is_ron_whitespace(c: char) -> bool {
+    matches!(
+        c,
+        ' ' | '\t'
+            | '\n'
+            | '\r'
+            | '\x0B'
+            | '\x0C'
+            | '\u{85}'
+            | '\u{200E}'
+            | '\u{200F}'
+            | '\u{2028}'
+            | '\u{2029}'
+    )
+}
+
+/// The place of the offending token of a ron error reported at `at`.
+///
+/// ron's `SpannedError::span.start` is the parser's cursor before its last advance, and
+/// `span.end` the cursor after it (both 1-based, columns in characters). When the last advance
+/// was over the whitespace and comments in front of a value, `start` is the end of the previous
+/// token (for a value after a comment line: the end of the comment), and `end` may already lie
+/// past the offending token. So this walks forward from `start` over whitespace, `//` comments
+/// and (nested) `/* */` comments, as ron's own `skip_ws` does, to the first character of the
+/// token. A position already on a token is kept; one followed only by blanks becomes the end
+/// of the text (an error about a missing value at the end of the file).
 fn skip_blanks(src: &str, at: LineCol) -> LineCol {
-    let Some(line) = src.lines().nth(at.line.saturating_sub(1)) else {
+    let chars: Vec<char> = src.chars().collect();
+    // The character index of `at`, counted as ron counts: lines split at '\n'.
+    let (mut i, mut pos) = (0usize, LineCol { line: 1, col: 1 });
+    while i < chars.len() && pos < at {
+        pos = step(pos, chars[i]);
+        i += 1;
+    }
+    if pos != at {
+        // Not a place in the text (past its end): leave it as ron gave it.
         return at;
+    }
+    let starts = |i: usize, s: &str| {
+        s.chars()
+            .enumerate()
+            .all(|(k, c)| chars.get(i + k) == Some(&c))
     };
-    let blanks = line
-        .chars()
-        .skip(at.col.saturating_sub(1))
-        .take_while(|c| c.is_whitespace())
-        .count();
-    if at.col - 1 + blanks < line.chars().count() {
+    while i < chars.len() {
+        if is_ron_whitespace(chars[i]) {
+            pos = step(pos, chars[i]);
+            i += 1;
+        } else if starts(i, "//") {
+            while i < chars.len() && chars[i] != '\n' {
+                pos = step(pos, chars[i]);
+                i += 1;
+            }
+        } else if starts(i, "/*") {
+            let mut depth = 0usize;
+            while i < chars.len() {
+                let two = if starts(i, "/*") {
+                    depth += 1;
+                    true
+                } else if starts(i, "*/") {
+                    depth -= 1;
+                    true
+                } else {
+                    false
+                };
+                let n = if two { 2 } else { 1 };
+                for _ in 0..n {
+                    pos = step(pos, chars[i]);
+                    i += 1;
+                }
+                if depth == 0 {
+                    break;
+                }
+            }
+        } else {
+            break;
+        }
+    }
+    pos
+}
+
+/// The position after the character `c` at `pos`.
+fn step(pos: LineCol, c: char) -> LineCol {
+    if c == '\n' {
         LineCol {
-            line: at.line,
-            col: at.col + blanks,
+            line: pos.line + 1,
+            col: 1,
         }
     } else {
-        at
+        LineCol {
+            line: pos.line,
+            col: pos.col + 1,
+        }
     }
 }
 
