@@ -146,6 +146,8 @@ fn cluster(compensated: bool) -> (Simulation, Vec<(Entity, f32)>) {
                 softening: 0.05,
                 method: MutualGravityMethod::Direct,
             })],
+            // Direct summation is budgeted at its capacity's pair count (64 here).
+            capacity: 64,
             ..Default::default()
         },
         0.01,

@@ -278,6 +278,8 @@ fn mutual_gravity_two_body_orbit_period() {
                     method: mote::forces::mutual::MutualGravityMethod::Direct,
                 },
             )],
+            // Direct summation is budgeted at its capacity's pair count.
+            capacity: 2,
             ..Default::default()
         },
         dt,
@@ -351,6 +353,8 @@ fn mutual_gravity_conserves_momentum_and_barnes_hut_matches_direct() {
                 method,
             },
         )],
+        // Direct summation is budgeted at its capacity's pair count.
+        capacity: 4096,
         ..Default::default()
     };
     let (mut sim, id) = sim_with(

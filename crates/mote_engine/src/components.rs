@@ -8,7 +8,27 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 /// Position of a particle in world space, in metres (m).
+///
+/// An entity with a `Position` and an [`EffectId`] is a particle. `Position` requires every
+/// other particle component (bevy's required components), so spawning
+/// `(Position(x), Velocity(v), Mass(m), EffectId(e))` gives a whole particle: defaults for
+/// what is left out ([`PreviousPosition`] at `x`, no [`Force`], [`Age`] 0, infinite
+/// [`Lifetime`], [`CrossSection`] 1) and a fresh [`ParticleId`]; it is counted as spawned
+/// ([`crate::lifecycle::census`]). Entities with a `Position` but no `EffectId` (an attractor's
+/// anchor, a pin's target) carry the same components but are no particle of any effect.
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[require(
+    PreviousPosition,
+    Velocity,
+    Mass,
+    CrossSection,
+    Force,
+    Age,
+    Lifetime,
+    ParticleId = ParticleId::UNASSIGNED,
+    crate::integrate::SolveScratch,
+    crate::integrate::LastStep
+)]
 pub struct Position(pub Vec3);
 
 /// Position at the start of the current step, in metres (m).
@@ -87,13 +107,25 @@ impl Default for Lifetime {
 #[derive(
     Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
 )]
+#[component(
+    on_add = crate::lifecycle::census::particle_id_added,
+    on_remove = crate::lifecycle::census::particle_id_removed
+)]
 pub struct ParticleId(pub u64);
+
+impl ParticleId {
+    /// The id of a particle spawned without one: replaced from the
+    /// [`ParticleIdAllocator`](crate::emit::ParticleIdAllocator) when the particle is admitted
+    /// ([`crate::lifecycle::census`]).
+    pub const UNASSIGNED: Self = Self(u64::MAX);
+}
 
 /// Ties an entity (a particle or an emitter) to the effect whose settings act on it: its
 /// forces, fields, colliders, integrator and capacity. See [`Effect`](crate::Effect).
 #[derive(
     Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
 )]
+#[component(on_add = crate::lifecycle::census::effect_id_added)]
 pub struct EffectId(pub u32);
 
 impl EffectId {

@@ -10,6 +10,7 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::budget::Budget;
 use crate::collide::{ColliderSet, ColliderSettings, CollisionSettings, compile_colliders};
 use crate::components::EffectId;
 use crate::emit::EmitterSettings;
@@ -125,8 +126,14 @@ impl Default for EffectSettings {
 
 impl EffectSettings {
     /// Checks every value: finite numbers, positive masses, lifetimes and dt, restitution in
-    /// [0, 1], friction >= 0, ... Each problem names its field path.
+    /// [0, 1], friction >= 0, points within the world bound ([`crate::bounds`]), the default
+    /// [`Budget`], ... Each problem names its field path.
     pub fn validate(&self) -> Result<(), ValidationErrors> {
+        self.validate_within(&Budget::default())
+    }
+
+    /// [`EffectSettings::validate`] against `budget` instead of the default one.
+    pub fn validate_within(&self, budget: &Budget) -> Result<(), ValidationErrors> {
         let mut v = Validator::new();
         v.positive("dt", self.dt);
         if self.dt > 0.0 && self.dt.is_finite() && !(MIN_DT..=MAX_DT).contains(&self.dt) {
@@ -157,6 +164,9 @@ impl EffectSettings {
             );
         }
         if v.is_clean() {
+            self.check_budget(&mut v, budget);
+        }
+        if v.is_clean() {
             // Each force is finite; their sums must be too (two stiffnesses of 3e38 are not).
             let f = LinearForces::compile(&self.forces);
             let finite = f.gravity.is_finite()
@@ -179,6 +189,95 @@ impl EffectSettings {
             }
         }
         v.finish()
+    }
+
+    /// Estimated resident bytes of the effect's particles at its capacity
+    /// ([`Budget::estimated_bytes`]).
+    #[must_use]
+    pub fn estimated_bytes(&self) -> u64 {
+        Budget::estimated_bytes(self.capacity.into())
+    }
+
+    /// What the settings would ask of `budget` (called on otherwise valid settings).
+    fn check_budget(&self, v: &mut Validator, budget: &Budget) {
+        let capacity = u64::from(self.capacity);
+        if self.capacity > budget.max_particles {
+            v.fail(
+                "capacity",
+                format!(
+                    "capacity {} exceeds the budget's max_particles {} (raise \
+                     Budget::max_particles to allow it)",
+                    self.capacity, budget.max_particles
+                ),
+            );
+        }
+        let bytes = self.estimated_bytes();
+        if bytes > budget.max_bytes {
+            v.fail(
+                "capacity",
+                format!(
+                    "capacity {} particles take about {} ({} B each, estimated), over the \
+                     budget's max_bytes {}: lower the capacity or raise Budget::max_bytes",
+                    self.capacity,
+                    crate::budget::human_bytes(bytes),
+                    crate::budget::PARTICLE_BYTES_ESTIMATE,
+                    crate::budget::human_bytes(budget.max_bytes)
+                ),
+            );
+        }
+        let spawn = u64::from(budget.max_spawn_per_step);
+        for (i, e) in self.emitters.iter().enumerate() {
+            let per_step = (e.rate * self.dt).ceil();
+            if per_step > spawn as f64 {
+                v.fail(
+                    &format!("emitters[{i}].rate"),
+                    format!(
+                        "rate {} particles/s spawns {per_step} per step of {} s, over the \
+                         budget's max_spawn_per_step {spawn}",
+                        e.rate, self.dt
+                    ),
+                );
+            }
+            for (j, b) in e.bursts.iter().enumerate() {
+                if u64::from(b.count) > spawn {
+                    v.fail(
+                        &format!("emitters[{i}].bursts[{j}].count"),
+                        format!(
+                            "a burst of {} exceeds the budget's max_spawn_per_step {spawn}",
+                            b.count
+                        ),
+                    );
+                }
+            }
+        }
+        let nodes: u64 = self.structures.iter().map(|s| s.node_count()).sum();
+        if nodes > capacity {
+            v.fail(
+                "structures",
+                format!(
+                    "the structures build {nodes} particles, more than the capacity {capacity}: \
+                     raise capacity to at least {nodes}"
+                ),
+            );
+        }
+        for (i, f) in self.forces.iter().enumerate() {
+            if let ForceSettings::MutualGravity(g) = f
+                && g.method == crate::forces::mutual::MutualGravityMethod::Direct
+            {
+                let pairs = Budget::direct_pairs(capacity);
+                if pairs > budget.max_direct_pairs {
+                    v.fail(
+                        &format!("forces[{i}]"),
+                        format!(
+                            "direct mutual gravity at capacity {capacity} visits {pairs} pairs \
+                             per force pass, over the budget's max_direct_pairs {}: use \
+                             `method: Auto` or `BarnesHut(theta: 0.5)`, or a smaller capacity",
+                            budget.max_direct_pairs
+                        ),
+                    );
+                }
+            }
+        }
     }
 
     /// The stiffest rates any emitted particle can have from these settings: springs to fixed
@@ -374,13 +473,19 @@ impl Stability {
 #[derive(Component, Clone, Debug)]
 pub struct Effect {
     settings: EffectSettings,
+    /// Bumped by every [`Effect::set_settings`]: the emit stage recompiles the effect's table
+    /// entry when it differs from the one compiled.
+    generation: u64,
 }
 
 impl Effect {
     /// An effect from valid settings.
     pub fn new(settings: EffectSettings) -> Result<Self, ValidationErrors> {
         settings.validate()?;
-        Ok(Self { settings })
+        Ok(Self {
+            settings,
+            generation: 0,
+        })
     }
 
     /// The current settings.
@@ -393,8 +498,14 @@ impl Effect {
     /// Particles are kept; emitters keep their state by index.
     pub fn set_settings(&mut self, settings: EffectSettings) -> Result<(), ValidationErrors> {
         settings.validate()?;
-        self.settings = settings;
+        self.replace(settings);
         Ok(())
+    }
+
+    /// Replaces already validated settings.
+    pub(crate) fn replace(&mut self, settings: EffectSettings) {
+        self.settings = settings;
+        self.generation += 1;
     }
 }
 
@@ -455,25 +566,34 @@ impl SolverStats {
 pub struct EffectStats {
     /// Particles alive after the last stage that changed the count.
     pub alive: u32,
-    /// Particles spawned.
+    /// Particles that joined the effect: emitted, built by a structure, or spawned by the game
+    /// ([`crate::lifecycle::census`]).
     pub spawned: u64,
     /// Particles despawned at the end of their lifetime.
     pub expired: u64,
     /// Particles despawned because the effect was over capacity (oldest first).
     pub culled: u64,
-    /// Particles removed because their state was not finite, or their mass not positive.
+    /// Particles removed because their state was not usable ([`crate::bounds`]: not finite,
+    /// outside the world bound, a mass that is not > 0).
     pub invalid: u64,
+    /// Particles the game removed itself (despawned, or their `ParticleId` removed), counted
+    /// when it happens ([`crate::lifecycle::census`]).
+    pub removed_by_game: u64,
     /// Particles not emitted because the effect was at capacity.
     pub refused: u64,
+    /// Particles not emitted because the simulation's [`Budget`] was reached: all effects
+    /// together at [`Budget::max_particles`], or [`Budget::max_spawn_per_step`] spawned in the
+    /// step.
+    pub refused_budget: u64,
     /// The integrator's solves.
     pub solver: SolverStats,
 }
 
 impl EffectStats {
-    /// All particles despawned for any reason.
+    /// All particles despawned for any reason: between steps `spawned - despawned() == alive`.
     #[must_use]
     pub fn despawned(&self) -> u64 {
-        self.expired + self.culled + self.invalid
+        self.expired + self.culled + self.invalid + self.removed_by_game
     }
 }
 
@@ -581,6 +701,8 @@ pub struct EffectSlot {
     /// particles' velocities are converted at the next emit stage
     /// ([`crate::integrate::convert_staggered_velocities`]). `Some(true)`: now staggered.
     pub staggering_changed: Option<bool>,
+    /// The [`Effect`]'s generation the parameters were compiled from.
+    generation: u64,
 }
 
 /// Dense per-effect table, indexed by [`EffectId`]: what the per-particle systems read.
@@ -595,6 +717,32 @@ pub struct EffectTable {
 }
 
 impl EffectTable {
+    /// Compiles `effect` into its slot, keeping the counters of the same effect entity's
+    /// earlier entry.
+    fn compile_slot(&mut self, id: EffectId, entity: Entity, effect: &Effect) {
+        let i = id.index();
+        if i >= self.slots.len() {
+            self.slots.resize_with(i + 1, || None);
+        }
+        let old = self.slots[i].take();
+        let params = EffectParams::compile(effect.settings());
+        let staggered = params.integrator.is_staggered();
+        let staggering_changed = old
+            .as_ref()
+            .filter(|o| o.entity == entity && o.params.integrator.is_staggered() != staggered)
+            .map(|_| staggered);
+        self.slots[i] = Some(EffectSlot {
+            entity,
+            params,
+            stats: old
+                .filter(|o| o.entity == entity)
+                .map(|s| s.stats)
+                .unwrap_or_default(),
+            staggering_changed,
+            generation: effect.generation,
+        });
+    }
+
     /// Reserves a new effect id.
     pub fn allocate_id(&mut self) -> EffectId {
         let id = EffectId(self.next_id);
@@ -699,7 +847,7 @@ impl<'a> EffectLookup<'a> {
 /// table and retires the entries of effects whose entity is gone.
 pub fn sync_effect_table(
     mut table: ResMut<EffectTable>,
-    effects: Query<(Entity, &EffectId, Ref<Effect>)>,
+    effects: Query<(Entity, &EffectId, &Effect)>,
 ) {
     let mut seen = vec![false; table.slots.len()];
     for (entity, &id, effect) in &effects {
@@ -710,23 +858,11 @@ pub fn sync_effect_table(
         }
         seen[i] = true;
         let stale = match &table.slots[i] {
-            Some(slot) => slot.entity != entity || effect.is_changed(),
+            Some(slot) => slot.entity != entity || slot.generation != effect.generation,
             None => true,
         };
         if stale {
-            let old = table.slots[i].take();
-            let params = EffectParams::compile(effect.settings());
-            let staggered = params.integrator.is_staggered();
-            let staggering_changed = old
-                .as_ref()
-                .filter(|o| o.entity == entity && o.params.integrator.is_staggered() != staggered)
-                .map(|_| staggered);
-            table.slots[i] = Some(EffectSlot {
-                entity,
-                params,
-                stats: old.map(|s| s.stats).unwrap_or_default(),
-                staggering_changed,
-            });
+            table.compile_slot(id, entity, effect);
         }
     }
     for (i, seen) in seen.into_iter().enumerate() {
@@ -736,14 +872,26 @@ pub fn sync_effect_table(
     }
 }
 
-/// Spawns an effect entity from settings (validated first) and returns its entity and id.
+/// Spawns an effect entity from settings (validated first, against the world's [`Budget`]) and
+/// returns its entity and id.
 /// Its emitters appear at the next emit stage.
 pub fn spawn_effect(
     world: &mut World,
     settings: EffectSettings,
 ) -> Result<(Entity, EffectId), ValidationErrors> {
-    let effect = Effect::new(settings)?;
+    let budget = world.get_resource::<Budget>().copied().unwrap_or_default();
+    settings.validate_within(&budget)?;
+    let effect = Effect {
+        settings,
+        generation: 0,
+    };
     let id = world.get_resource_or_init::<EffectTable>().allocate_id();
-    let entity = world.spawn((effect, id)).id();
+    let entity = world.spawn(id).id();
+    // The table entry exists from the start: stats, and particles the game spawns into the
+    // effect before its first step, are counted.
+    world
+        .resource_mut::<EffectTable>()
+        .compile_slot(id, entity, &effect);
+    world.entity_mut(entity).insert(effect);
     Ok((entity, id))
 }

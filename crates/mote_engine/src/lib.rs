@@ -18,6 +18,8 @@
 //! Units are SI: m, s, kg, N. Drive it with [`Simulation`]: [`Simulation::step`],
 //! [`Simulation::advance`] for a game loop, [`Simulation::run_stage`] for tests.
 
+pub mod bounds;
+pub mod budget;
 pub mod collide;
 pub mod components;
 pub mod effect;
@@ -36,6 +38,7 @@ pub mod snapshot;
 pub mod step;
 pub mod validate;
 
+pub use budget::Budget;
 pub use collide::{
     BoxSettings, CapsuleSettings, Collider, ColliderId, ColliderMotion, ColliderSettings,
     CollisionEvent, CollisionEvents, CollisionSettings, Detection, HeightfieldSettings, Heights,
@@ -57,7 +60,7 @@ pub use forces::{
 pub use integrate::{Integrator, Limit, SolverSettings, StepLimits, StiffnessRates, Substeps};
 pub use parallel::Parallelism;
 #[cfg(feature = "bevy_app")]
-pub use plugin::MotePlugin;
+pub use plugin::{MotePlugin, MotePluginError};
 pub use schedule::{ActiveStages, BuiltinForceSystems, MoteSchedule, MoteSystems};
 pub use simulation::{FrameReport, SimClock, Simulation, StepConfig, StepError};
 pub use validate::{Issue, ValidationErrors};

@@ -47,7 +47,8 @@ impl Default for SimClock {
 /// Parameters of the fixed-step loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepConfig {
-    /// Fixed step `dt` (s), finite and > 0. Default 1/60.
+    /// Fixed step `dt` (s), in [1e-6, 10] ([`MIN_DT`](crate::effect::MIN_DT),
+    /// [`MAX_DT`](crate::effect::MAX_DT)). Default 1/60.
     pub dt: f64,
     /// Most steps one [`Simulation::advance`] call runs (no spiral of death): frame time beyond
     /// `max_steps_per_frame * dt` is dropped and reported. Default 8.
@@ -66,8 +67,9 @@ impl Default for StepConfig {
 /// A rejected time value.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum StepError {
-    /// The fixed step must be finite and > 0.
-    #[error("time step dt must be finite and > 0 (got {0})")]
+    /// The fixed step must lie in [`MIN_DT`](crate::effect::MIN_DT),
+    /// [`MAX_DT`](crate::effect::MAX_DT)] (1e-6 to 10 s), the range effects are valid in.
+    #[error("time step dt must lie in [1e-6, 10] s (got {0})")]
     InvalidDt(f64),
     /// A frame time must be finite and >= 0.
     #[error("frame time must be finite and >= 0 (got {0})")]
@@ -155,6 +157,18 @@ impl Simulation {
         spawn_effect(&mut self.world, settings)
     }
 
+    /// The simulation's limits ([`crate::budget`]).
+    #[must_use]
+    pub fn budget(&self) -> crate::budget::Budget {
+        *self.world.resource::<crate::budget::Budget>()
+    }
+
+    /// Replaces the simulation's limits ([`crate::budget`]); effects spawned or reloaded later
+    /// are validated against them, and the emit stage caps spawns by them from the next step.
+    pub fn set_budget(&mut self, budget: crate::budget::Budget) {
+        self.world.insert_resource(budget);
+    }
+
     /// Counters of a live effect.
     #[must_use]
     pub fn effect_stats(&self, id: EffectId) -> Option<EffectStats> {
@@ -167,8 +181,8 @@ impl Simulation {
         self.config
     }
 
-    /// Changes the fixed step (s). A non-finite or non-positive `dt` is an error and changes
-    /// nothing.
+    /// Changes the fixed step (s). A `dt` outside [1e-6, 10] s (NaN included) is an error and
+    /// changes nothing.
     pub fn set_dt(&mut self, dt: f64) -> Result<(), StepError> {
         validate_config(&StepConfig { dt, ..self.config })?;
         self.config.dt = dt;
@@ -285,8 +299,8 @@ impl Simulation {
     }
 }
 
-fn validate_config(config: &StepConfig) -> Result<(), StepError> {
-    if !config.dt.is_finite() || config.dt <= 0.0 {
+pub(crate) fn validate_config(config: &StepConfig) -> Result<(), StepError> {
+    if !(crate::effect::MIN_DT..=crate::effect::MAX_DT).contains(&config.dt) {
         return Err(StepError::InvalidDt(config.dt));
     }
     if config.max_steps_per_frame == 0 {
@@ -299,11 +313,13 @@ fn validate_config(config: &StepConfig) -> Result<(), StepError> {
 /// adds Mote's systems to its own schedule calls this once on its world.
 pub fn install_resources(world: &mut World) {
     world.init_resource::<SimClock>();
+    world.init_resource::<crate::budget::Budget>();
     world.init_resource::<EffectTable>();
     world.init_resource::<ParticleIdAllocator>();
     world.init_resource::<Parallelism>();
     world.init_resource::<ActiveStages>();
     world.init_resource::<OrphanCount>();
+    world.init_resource::<crate::lifecycle::Condemned>();
     world.init_resource::<IntegrationPasses>();
     world.init_resource::<crate::collide::WorldColliders>();
     world.init_resource::<crate::collide::CollisionEvents>();

@@ -119,6 +119,42 @@ impl Validator {
         }
     }
 
+    /// `value` must be a point within the world bound ([`crate::bounds::MAX_COORDINATE`] on
+    /// every axis). Returns whether it is.
+    pub fn point(&mut self, field: &str, value: Vec3) -> bool {
+        if !self.finite_vec3(field, value) {
+            return false;
+        }
+        if crate::bounds::in_world(value) {
+            true
+        } else {
+            self.fail(
+                field,
+                format!(
+                    "{field} must lie within the world bound of {:e} m on every axis (got \
+                     ({}, {}, {}))",
+                    crate::bounds::MAX_COORDINATE,
+                    value.x,
+                    value.y,
+                    value.z
+                ),
+            );
+            false
+        }
+    }
+
+    /// `value` (a length, m) must be finite, > 0 and at most the world bound
+    /// ([`crate::bounds::MAX_COORDINATE`]).
+    pub fn size(&mut self, field: &str, value: f64) {
+        let max = f64::from(crate::bounds::MAX_COORDINATE);
+        if self.finite(field, value) && !(value > 0.0 && value <= max) {
+            self.fail(
+                field,
+                format!("{field} must lie in (0, {max:e}] m (got {value})"),
+            );
+        }
+    }
+
     /// `value` must be finite and strictly positive.
     pub fn positive(&mut self, field: &str, value: f64) {
         if self.finite(field, value) && value <= 0.0 {

@@ -428,16 +428,13 @@ pub fn collide_particles(
                         });
                     }
                 };
+                // Non-finite state is the lifecycle stage's to remove and count; a collision
+                // must not launder it into a finite position.
+                let usable = x.0.is_finite() && x0.0.is_finite() && v.0.is_finite();
                 let killed = match plan.collision.detection {
+                    _ if !usable => false,
                     Detection::Interference => {
                         resolve_interference(sets, &mut step, &mut scratch, &mut hit)
-                    }
-                    // Non-finite state is the lifecycle stage's to remove and count; a
-                    // collision must not launder it into a finite position.
-                    Detection::Continuous
-                        if !(x.0.is_finite() && x0.0.is_finite() && v.0.is_finite()) =>
-                    {
-                        false
                     }
                     Detection::Continuous => resolve_continuous(
                         sets,

@@ -41,7 +41,8 @@ impl PlaneSettings {
     /// Checks the normal, offset and material.
     pub fn validate(&self, v: &mut Validator) {
         v.direction("normal", self.normal);
-        v.finite("offset", self.offset.into());
+        let bound = f64::from(crate::bounds::MAX_COORDINATE);
+        v.in_range("offset", self.offset.into(), -bound, bound);
         v.field("material", |v| self.material.validate(v));
     }
 }

@@ -135,7 +135,10 @@ impl Grid {
         let mut large = Vec::new();
         let mut listed = Vec::new();
         for &(index, a, b) in boxes {
+            // A box the grid cannot place (its extent overflowed f32) is tested by every
+            // query: a collider is never dropped by its broad phase.
             let Some((r0, r1)) = grid.range(a, b) else {
+                large.push(index);
                 continue;
             };
             let cells = (0..3).map(|k| r1[k] - r0[k] + 1).product::<usize>();

@@ -3,7 +3,7 @@
 //! distance, normal, closest surface point) is in [`super::shapes`].
 
 use glam::{Quat, Vec3};
-use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
+use noise::{Fbm, MultiFractal, NoiseFn};
 use serde::{Deserialize, Serialize};
 
 use super::Material;
@@ -62,8 +62,8 @@ pub struct CapsuleSettings {
 impl SphereSettings {
     /// Checks centre, radius and material.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("center", self.center);
-        v.positive("radius", self.radius.into());
+        v.point("center", self.center);
+        v.size("radius", self.radius.into());
         v.field("material", |v| self.material.validate(v));
     }
 
@@ -81,11 +81,11 @@ impl SphereSettings {
 impl BoxSettings {
     /// Checks centre, half extents, rotation and material.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("center", self.center);
+        v.point("center", self.center);
         v.field("half_extents", |v| {
-            v.positive("x", self.half_extents.x.into());
-            v.positive("y", self.half_extents.y.into());
-            v.positive("z", self.half_extents.z.into());
+            v.size("x", self.half_extents.x.into());
+            v.size("y", self.half_extents.y.into());
+            v.size("z", self.half_extents.z.into());
         });
         let q = self.rotation;
         if !q.is_finite() || q.length_squared() < 1e-12 {
@@ -111,9 +111,9 @@ impl BoxSettings {
 impl CapsuleSettings {
     /// Checks the ends, radius and material.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("a", self.a);
-        v.finite_vec3("b", self.b);
-        v.positive("radius", self.radius.into());
+        v.point("a", self.a);
+        v.point("b", self.b);
+        v.size("radius", self.radius.into());
         v.field("material", |v| self.material.validate(v));
     }
 
@@ -180,11 +180,24 @@ pub const MAX_HEIGHTFIELD_CELLS: u32 = 4096;
 impl HeightfieldSettings {
     /// Checks the grid, the heights and the material.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("origin", self.origin);
-        v.positive("cell", self.cell.into());
+        v.point("origin", self.origin);
+        v.size("cell", self.cell.into());
         let max = f64::from(MAX_HEIGHTFIELD_CELLS);
         v.in_range("nx", self.nx.into(), 1.0, max);
         v.in_range("nz", self.nz.into(), 1.0, max);
+        if v.is_clean() {
+            let far = self.origin + self.cell * Vec3::new(self.nx as f32, 0.0, self.nz as f32);
+            if !crate::bounds::in_world(far) {
+                v.fail(
+                    "cell",
+                    format!(
+                        "the heightfield reaches {far} (origin + cell (nx, 0, nz)), beyond the \
+                         world bound of {:e} m",
+                        crate::bounds::MAX_COORDINATE
+                    ),
+                );
+            }
+        }
         match &self.heights {
             Heights::Values(values) => {
                 let want = (self.nx as usize + 1) * (self.nz as usize + 1);
@@ -239,7 +252,7 @@ impl HeightfieldSettings {
                 octaves,
                 seed,
             } => {
-                let fbm = Fbm::<Perlin>::new(*seed)
+                let fbm = Fbm::<crate::fields::perlin::LatticePerlin>::new(*seed)
                     .set_octaves(*octaves as usize)
                     .set_frequency(f64::from(*frequency));
                 let amplitude = f64::from(*amplitude);

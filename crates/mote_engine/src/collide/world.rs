@@ -121,9 +121,28 @@ pub fn translate(shape: &mut Shape, d: Vec3) {
 /// cell, a non-positive radius or half extent, or a heightfield whose heights do not fill its
 /// grid.
 pub fn checked_shape(shape: &Shape) -> Result<Shape, String> {
+    if let Shape::Heightfield(h) = shape {
+        // Before any size arithmetic: (nx + 1)(nz + 1) must not overflow.
+        let max = super::solids::MAX_HEIGHTFIELD_CELLS as usize;
+        if !(1..=max).contains(&h.nx) || !(1..=max).contains(&h.nz) {
+            return Err(format!(
+                "a {}x{} heightfield: nx and nz must lie in 1..={max}",
+                h.nx, h.nz
+            ));
+        }
+    }
     let (lo, hi) = shape.aabb();
     if !anchor(shape).is_finite() || lo.is_nan() || hi.is_nan() {
         return Err("a value is not finite".into());
+    }
+    let bound = crate::bounds::MAX_COORDINATE;
+    let beyond = |c: f32| c.is_finite() && c.abs() > bound;
+    if !crate::bounds::in_world(anchor(shape))
+        || lo.to_array().into_iter().chain(hi.to_array()).any(beyond)
+    {
+        return Err(format!(
+            "the shape (bounds {lo} to {hi}) extends beyond the world bound of {bound:e} m"
+        ));
     }
     let mut out = shape.clone();
     match &mut out {

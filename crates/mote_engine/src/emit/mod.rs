@@ -165,7 +165,7 @@ impl Default for EmitterSettings {
 impl EmitterSettings {
     /// Checks every field; paths are relative to the emitter.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("position", self.position);
+        v.point("position", self.position);
         v.non_negative("rate", self.rate);
         if self.rate > MAX_RATE {
             v.fail(
@@ -235,7 +235,8 @@ pub struct EmitterState {
     pub accumulator: f64,
     /// Particles this emitter has emitted.
     pub emitted: u64,
-    /// Particles this emitter could not emit because its effect was at capacity.
+    /// Particles this emitter could not emit: its effect was at capacity, or the
+    /// simulation's [`Budget`](crate::Budget) was reached.
     pub refused: u64,
     rng: Pcg32,
 }
@@ -343,8 +344,15 @@ pub fn emit_particles(
     mut table: ResMut<EffectTable>,
     mut ids: ResMut<ParticleIdAllocator>,
     clock: Res<SimClock>,
+    budget: Option<Res<crate::budget::Budget>>,
 ) {
     let dt = clock.dt;
+    let budget = budget.map(|b| *b).unwrap_or_default();
+    // The budget's room: particles alive in all effects, and spawns left in this step.
+    let alive: u64 = table.iter().map(|(_, s)| u64::from(s.stats.alive)).sum();
+    let mut room_alive = u64::from(budget.max_particles).saturating_sub(alive);
+    let mut room_step = u64::from(budget.max_spawn_per_step);
+    let mut pending: Vec<u64> = Vec::new();
     let mut order: Vec<_> = emitters.iter_mut().collect();
     order.sort_unstable_by_key(|(e, _)| (e.effect, e.index));
     let mut batch = Vec::new();
@@ -365,14 +373,26 @@ pub fn emit_particles(
         // The slack absorbs the round-off of summing dt, so an integer r T counts whole.
         let whole = (state.accumulator + TIME_SLACK).floor();
         state.accumulator = (state.accumulator - whole).max(0.0);
-        due += whole as u64;
+        // `whole` is below MAX_RATE * MAX_DT = 1e10: the cast is exact.
+        due = due.saturating_add(whole as u64);
         state.elapsed = end;
 
+        // Particles emitted earlier in this step join at the end of the stage (the census
+        // counts them then): count them against the capacity here.
+        if pending.len() <= emitter.effect.index() {
+            pending.resize(emitter.effect.index() + 1, 0);
+        }
         let capacity = u64::from(slot.params.capacity);
-        let room = capacity.saturating_sub(u64::from(slot.stats.alive));
-        let n = due.min(room);
-        state.refused += due - n;
-        slot.stats.refused += due - n;
+        let room = capacity
+            .saturating_sub(u64::from(slot.stats.alive))
+            .saturating_sub(pending[emitter.effect.index()]);
+        let fits = due.min(room);
+        let n = fits.min(room_alive).min(room_step);
+        room_alive -= n;
+        room_step -= n;
+        state.refused = state.refused.saturating_add(due - n);
+        slot.stats.refused = slot.stats.refused.saturating_add(due - fits);
+        slot.stats.refused_budget = slot.stats.refused_budget.saturating_add(fits - n);
         for _ in 0..n {
             let (x, v, m, life, s) = emitter.settings.sample_particle(&mut state.rng);
             batch.push(
@@ -381,8 +401,7 @@ pub fn emit_particles(
             );
         }
         state.emitted += n;
-        slot.stats.spawned += n;
-        slot.stats.alive += n as u32;
+        pending[emitter.effect.index()] += n;
     }
     if !batch.is_empty() {
         commands.spawn_batch(batch);

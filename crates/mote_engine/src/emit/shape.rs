@@ -41,9 +41,9 @@ impl Shape {
     pub fn validate(&self, v: &mut Validator) {
         match *self {
             Shape::Point => {}
-            Shape::Sphere { radius } => v.positive("radius", radius.into()),
+            Shape::Sphere { radius } => v.size("radius", radius.into()),
             Shape::Box { half_extents } => {
-                if v.finite_vec3("half_extents", half_extents) && half_extents.min_element() < 0.0 {
+                if v.point("half_extents", half_extents) && half_extents.min_element() < 0.0 {
                     v.fail("half_extents", "half_extents must be >= 0 on every axis");
                 }
             }
@@ -56,7 +56,7 @@ impl Shape {
                         format!("half_angle must lie in (0, pi/2) rad (got {half_angle})"),
                     );
                 }
-                v.positive("height", height.into());
+                v.size("height", height.into());
             }
         }
     }

@@ -141,7 +141,7 @@ impl ExpansionSettings {
 
     /// Checks the parameters.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("center", self.center);
+        v.point("center", self.center);
         v.finite("rate", self.rate.into());
         v.field("falloff", |v| self.falloff.validate(v));
     }
@@ -177,7 +177,7 @@ impl RotationSettings {
 
     /// Checks the parameters.
     pub fn validate(&self, v: &mut Validator) {
-        v.finite_vec3("center", self.center);
+        v.point("center", self.center);
         v.finite_vec3("omega", self.omega);
         v.field("falloff", |v| self.falloff.validate(v));
     }
@@ -218,11 +218,11 @@ impl Region {
     pub fn validate(&self, v: &mut Validator) {
         match *self {
             Region::Sphere { center, radius } => {
-                v.finite_vec3("center", center);
+                v.point("center", center);
                 v.positive("radius", radius.into());
             }
             Region::Box { min, max } => {
-                if v.finite_vec3("min", min) && v.finite_vec3("max", max) && !min.cmple(max).all() {
+                if v.point("min", min) && v.point("max", max) && !min.cmple(max).all() {
                     v.fail(
                         "max",
                         format!("max must be >= min on every axis (got min {min}, max {max})"),

@@ -98,7 +98,7 @@ impl BakeSettings {
     /// [`MIN_RELATIVE_CELL`] of the bounds' magnitude, and `refresh > 0` when given. Each issue
     /// names its field (`min`, `max`, `resolution`, `refresh`).
     pub fn validate(&self, v: &mut Validator) {
-        let finite = v.finite_vec3("min", self.min) & v.finite_vec3("max", self.max);
+        let finite = v.point("min", self.min) & v.point("max", self.max);
         let mut bounds_ok = finite;
         if finite {
             for (a, name) in ["x", "y", "z"].into_iter().enumerate() {
@@ -1011,7 +1011,8 @@ mod tests {
         };
         assert_eq!(issue_paths(&inf_max), ["bake.max"]);
         let overflow = settings(Vec3::splat(-3e38), Vec3::splat(3e38), 16);
-        assert_eq!(issue_paths(&overflow), ["bake.max"; 3]);
+        // Beyond the world bound (1e6 m) on every axis: both corners are refused.
+        assert_eq!(issue_paths(&overflow), ["bake.min", "bake.max"]);
         assert_eq!(overflow.cells(), None);
         assert_eq!(nan_min.memory_bytes(), None);
     }

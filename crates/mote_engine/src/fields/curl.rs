@@ -335,7 +335,7 @@ impl RampShape {
     pub fn validate(&self, v: &mut Validator) {
         match *self {
             Self::Sphere { center, radius } => {
-                v.finite_vec3("center", center);
+                v.point("center", center);
                 v.positive("radius", radius.into());
             }
             Self::Plane { normal, offset } => {

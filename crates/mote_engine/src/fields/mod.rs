@@ -36,7 +36,7 @@ pub mod batch;
 pub mod curl;
 pub mod fourier;
 pub mod gradient;
-mod perlin;
+pub(crate) mod perlin;
 #[cfg(test)]
 mod test_support;
 

@@ -1,7 +1,15 @@
 //! Perlin vector noise from the `noise` crate (Perlin's improved noise, fBm octaves).
+//!
+//! The crate's Perlin converts each lattice coordinate to `isize` with `unwrap()`, so it
+//! panics on NaN, on infinities and beyond `|x| ~ 9.2e18`. Its lattice hash takes each corner
+//! modulo its 256-entry permutation table, so the noise repeats every 256 lattice units:
+//! [`LatticePerlin`] reduces every coordinate modulo 256 first (`%` on f64 is exact, so the
+//! result is bit for bit the crate's wherever the crate works) and answers NaN for a
+//! non-finite coordinate (the particle is then removed by the lifecycle stage, not repaired).
+//! Every finite input is safe, whatever the frequency or octave.
 
 use glam::Vec3;
-use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
+use noise::{Fbm, MultiFractal, NoiseFn, Perlin, Seedable};
 use serde::{Deserialize, Serialize};
 
 use crate::validate::Validator;
@@ -105,13 +113,45 @@ fn component_seed(seed: u32, component: u32) -> u32 {
     ((z ^ (z >> 29)) % (u64::from(u32::MAX) - 64)) as u32
 }
 
+/// Period of the `noise` crate's Perlin lattice (its permutation table's size).
+const LATTICE_PERIOD: f64 = 256.0;
+
+/// The `noise` crate's [`Perlin`] with each coordinate reduced modulo the lattice period
+/// (exact, so the values are the crate's), safe for every finite input; NaN for a non-finite
+/// one. See the [module docs](self).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct LatticePerlin(Perlin);
+
+impl Seedable for LatticePerlin {
+    fn set_seed(self, seed: u32) -> Self {
+        Self(self.0.set_seed(seed))
+    }
+
+    fn seed(&self) -> u32 {
+        self.0.seed()
+    }
+}
+
+impl<const N: usize> NoiseFn<f64, N> for LatticePerlin
+where
+    Perlin: NoiseFn<f64, N>,
+{
+    #[inline]
+    fn get(&self, point: [f64; N]) -> f64 {
+        if point.iter().any(|c| !c.is_finite()) {
+            return f64::NAN;
+        }
+        self.0.get(point.map(|c| c % LATTICE_PERIOD))
+    }
+}
+
 /// Built generators of a [`PerlinSettings`].
 #[derive(Clone, Debug)]
 pub struct PerlinVector {
     amplitude: f64,
     frequency: f64,
     evolution: f64,
-    components: [Fbm<Perlin>; 3],
+    components: [Fbm<LatticePerlin>; 3],
 }
 
 impl PerlinVector {
@@ -119,7 +159,7 @@ impl PerlinVector {
     #[must_use]
     pub fn new(s: &PerlinSettings) -> Self {
         let make = |component: u32| {
-            Fbm::<Perlin>::new(component_seed(s.seed, component))
+            Fbm::<LatticePerlin>::new(component_seed(s.seed, component))
                 .set_octaves(s.octaves as usize)
                 .set_frequency(s.frequency.into())
                 .set_lacunarity(s.lacunarity.into())
@@ -160,5 +200,62 @@ impl PerlinVector {
             (a * n) as f32
         };
         Vec3::new(sample(0), sample(1), sample(2))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Where the crate's Perlin works, the wrapped one gives the same bits; the period is 256
+    /// lattice units on every axis (the crate's permutation table).
+    #[test]
+    fn wrapped_lattice_is_the_crates_perlin() {
+        let raw = Fbm::<Perlin>::new(11).set_octaves(3).set_frequency(0.37);
+        let wrapped = Fbm::<LatticePerlin>::new(11)
+            .set_octaves(3)
+            .set_frequency(0.37);
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 4000.0 - 2000.0
+        };
+        for _ in 0..2000 {
+            let p = [next(), next(), next()];
+            assert_eq!(raw.get(p).to_bits(), wrapped.get(p).to_bits(), "{p:?}");
+            let q = [p[0], p[1], p[2], next()];
+            assert_eq!(raw.get(q).to_bits(), wrapped.get(q).to_bits(), "{q:?}");
+        }
+        // One plain octave repeats every 256 lattice units exactly (dyadic points, so the
+        // shifted coordinates are exact too).
+        let one = LatticePerlin::default();
+        for p in [[0.375, 1.6875, -2.25], [100.25, -7.5, 3.125]] {
+            let shifted = [p[0] + 256.0 * 5.0, p[1] - 256.0 * 3.0, p[2] + 256.0];
+            assert_eq!(one.get(p).to_bits(), one.get(shifted).to_bits());
+        }
+    }
+
+    /// Every finite coordinate is safe (the crate's own Perlin panics beyond ~9.2e18); a
+    /// non-finite one answers NaN, which the lifecycle stage then removes.
+    #[test]
+    fn every_finite_input_is_safe_and_non_finite_is_nan() {
+        let field = PerlinVector::new(&PerlinSettings {
+            amplitude: 2.5,
+            frequency: 0.4,
+            octaves: 4,
+            lacunarity: 2.0,
+            gain: 0.5,
+            seed: 3,
+            evolution: 0.5,
+        });
+        for c in [1e20f32, -1e20, 3.4e38, -3.4e38, 1e-30, 8.5e18] {
+            let u = field.sample(Vec3::new(c, 1.0, -c), 1e300);
+            assert!(u.is_finite() && u.abs().max_element() <= 2.5, "{c}: {u}");
+        }
+        for c in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            assert!(field.sample(Vec3::new(0.0, c, 0.0), 0.0).is_nan());
+        }
     }
 }

@@ -106,7 +106,7 @@ impl ForceSettings {
             ForceSettings::MutualGravity(g) => v.field("MutualGravity", |v| g.validate(v)),
             ForceSettings::Repulsion(p) => v.field("Repulsion", |v| p.validate(v)),
             ForceSettings::PointGravity(p) => v.field("PointGravity", |v| {
-                v.finite_vec3("center", p.center);
+                v.point("center", p.center);
                 v.non_negative("gm", p.gm.into());
                 v.non_negative("softening", p.softening.into());
             }),
@@ -115,7 +115,7 @@ impl ForceSettings {
                 stiffness,
                 damping,
             } => {
-                v.finite_vec3("anchor", anchor);
+                v.point("anchor", anchor);
                 v.non_negative("stiffness", stiffness.into());
                 v.non_negative("damping", damping.into());
             }

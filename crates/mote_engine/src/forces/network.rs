@@ -360,7 +360,9 @@ pub fn attach_spring_network(
     Ok(entity)
 }
 
-/// Gathers a network's node states; a node that is gone reads as `None`.
+/// Gathers a network's node states; a node that is gone, or whose position is outside the
+/// world bound or velocity not finite ([`crate::bounds`]), reads as absent: its springs and
+/// anchors do not act (the integrate stage then condemns it).
 pub(crate) fn gather_states(
     network: &SpringNetwork,
     nodes: &Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
@@ -373,12 +375,12 @@ pub(crate) fn gather_states(
     present.clear();
     for &node in &network.nodes {
         match nodes.get(node) {
-            Ok((p, vel, _)) => {
+            Ok((p, vel, _)) if crate::bounds::in_world(p.0) && vel.0.is_finite() => {
                 x.push(p.0);
                 v.push(vel.0);
                 present.push(true);
             }
-            Err(_) => {
+            _ => {
                 x.push(Vec3::ZERO);
                 v.push(Vec3::ZERO);
                 present.push(false);

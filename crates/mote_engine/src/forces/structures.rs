@@ -184,6 +184,17 @@ pub enum StructureSettings {
 pub const PIN_STIFFNESS_FACTOR: f32 = 100.0;
 
 impl StructureSettings {
+    /// Particles the structure builds: `segments + 1` for a rope, `columns rows` for a cloth,
+    /// `count + 1` (the central body) for orbiters.
+    #[must_use]
+    pub fn node_count(&self) -> u64 {
+        match self {
+            StructureSettings::Rope(r) => u64::from(r.segments) + 1,
+            StructureSettings::Cloth(c) => u64::from(c.columns) * u64::from(c.rows),
+            StructureSettings::Orbiters(o) => u64::from(o.count) + 1,
+        }
+    }
+
     /// A bound on the structure's stiffest rates, by Gershgorin's theorem on one node (its
     /// springs and pin): what the stable-step advisor adds for presets. Spring damping does not
     /// reach every mode, so `damping_min` is 0.
@@ -229,8 +240,8 @@ impl StructureSettings {
     pub fn validate(&self, v: &mut Validator) {
         match self {
             StructureSettings::Rope(r) => v.field("Rope", |v| {
-                v.finite_vec3("start", r.start);
-                v.finite_vec3("end", r.end);
+                v.point("start", r.start);
+                v.point("end", r.end);
                 v.in_range("segments", r.segments.into(), 1.0, 100_000.0);
                 v.positive("mass", r.mass.into());
                 v.non_negative("stiffness", r.stiffness.into());
@@ -241,9 +252,9 @@ impl StructureSettings {
                 v.field("pin_motion", |v| r.pin_motion.validate(v));
             }),
             StructureSettings::Cloth(c) => v.field("Cloth", |v| {
-                v.finite_vec3("origin", c.origin);
-                v.finite_vec3("u", c.u);
-                v.finite_vec3("v", c.v);
+                v.point("origin", c.origin);
+                v.point("u", c.u);
+                v.point("v", c.v);
                 v.in_range("columns", c.columns.into(), 2.0, 2000.0);
                 v.in_range("rows", c.rows.into(), 2.0, 2000.0);
                 v.positive("mass", c.mass.into());
@@ -268,7 +279,7 @@ impl StructureSettings {
                 v.field("pin_motion", |v| c.pin_motion.validate(v));
             }),
             StructureSettings::Orbiters(o) => v.field("Orbiters", |v| {
-                v.finite_vec3("center", o.center);
+                v.point("center", o.center);
                 v.positive("central_mass", o.central_mass.into());
                 v.in_range("count", o.count.into(), 1.0, 1_000_000.0);
                 v.positive("radius", o.radius.0.min(o.radius.1).into());

@@ -669,7 +669,16 @@ type NodeQuery<'w, 's> = Query<
 >;
 
 impl NetworkBuffers {
-    fn gather(&mut self, net: &SpringNetwork, nodes: &NodeQuery) {
+    /// Gathers the nodes' states. A node that is gone, or whose state would poison the
+    /// coupled solve ([`crate::bounds::coupled_state_is_usable`] at the substep `dt`), reads
+    /// as absent; the latter is condemned (removed by the lifecycle stage, counted invalid).
+    fn gather(
+        &mut self,
+        net: &SpringNetwork,
+        nodes: &NodeQuery,
+        dt: f32,
+        condemned: &mut Vec<Entity>,
+    ) {
         let n = net.nodes().len();
         self.x.clear();
         self.x0.clear();
@@ -681,7 +690,20 @@ impl NetworkBuffers {
         self.last.clear();
         self.present.clear();
         for &node in net.nodes() {
-            if let Ok((x, x0, v, f, m, cs, sc, last)) = nodes.get(node) {
+            let usable = match nodes.get(node) {
+                Ok((x, _, v, f, m, ..)) => {
+                    let ok = !condemned.contains(&node)
+                        && crate::bounds::coupled_state_is_usable(x.0, v.0, f.0, m.0, dt);
+                    if !ok && !condemned.contains(&node) {
+                        condemned.push(node);
+                    }
+                    ok
+                }
+                Err(_) => false,
+            };
+            if let Ok((x, x0, v, f, m, cs, sc, last)) = nodes.get(node)
+                && usable
+            {
                 self.x.push(x.0);
                 self.x0.push(x0.0);
                 self.v.push(v.0);
@@ -731,6 +753,7 @@ pub fn integrate_spring_networks(
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
     mut tallies: ResMut<PassTallies>,
+    mut condemned: ResMut<crate::lifecycle::Condemned>,
     mut buf: Local<NetworkBuffers>,
 ) {
     for (net, e, mut state) in &mut networks {
@@ -746,7 +769,7 @@ pub fn integrate_spring_networks(
         if status == PassStatus::Iterating && state.iteration == SolveScratch::DONE {
             continue;
         }
-        buf.gather(net, &nodes);
+        buf.gather(net, &nodes, ep.dt, &mut condemned.0);
         let i = e.index();
         if tallies.0.len() <= i {
             tallies.0.resize(i + 1, Tally::default());

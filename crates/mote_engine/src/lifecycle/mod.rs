@@ -3,14 +3,20 @@
 //! Per particle, in this order:
 //! 1. `age += dt`;
 //! 2. a particle whose position, velocity or force is not finite, or whose mass or lifetime is
-//!    not > 0 (NaN included), is removed and counted in [`EffectStats::invalid`](crate::EffectStats::invalid):
-//!    bad state never spreads, and never goes unreported;
+//!    not > 0 (NaN included) ([`crate::bounds::state_is_finite`]), or that a stage condemned
+//!    (a spring-network node left out of its solve: [`Condemned`]), is removed and counted in
+//!    [`EffectStats::invalid`](crate::EffectStats::invalid): bad state never spreads, and
+//!    never goes unreported;
 //! 3. a particle with `age >= lifetime` is despawned (counted as expired);
 //! 4. a particle whose effect no longer exists is despawned (counted in
 //!    [`EffectTable`]'s orphan count).
 //!
 //! Then, per effect, if more particles are alive than its capacity (the capacity was lowered
 //! by a hot reload), the oldest (lowest [`ParticleId`]) are culled.
+
+pub mod census;
+
+pub use census::{Removal, remove_particle};
 
 use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
@@ -24,12 +30,18 @@ use crate::simulation::SimClock;
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct OrphanCount(pub u64);
 
-/// Whether a particle's state is usable: every value finite, mass > 0.
+/// Whether a particle's state is usable: [`crate::bounds::state_is_finite`].
 #[must_use]
 #[inline]
 pub fn state_is_valid(x: &Position, v: &Velocity, f: &Force, m: &Mass) -> bool {
-    x.0.is_finite() && v.0.is_finite() && f.0.is_finite() && m.0.is_finite() && m.0 > 0.0
+    crate::bounds::state_is_finite(x.0, v.0, f.0, m.0)
 }
+
+/// Particles a stage found unusable and left alone (spring-network nodes whose state would
+/// poison their network's solve, [`crate::bounds::coupled_state_is_usable`]): the lifecycle
+/// stage removes them, counted as invalid.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Condemned(pub Vec<Entity>);
 
 /// Why a particle leaves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -99,6 +111,18 @@ type LifeQuery<'w, 's> = Query<
     ),
 >;
 
+/// The particles capacity culls choose from, and whether each is a spring-network node.
+type CullQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static ParticleId,
+        &'static EffectId,
+        Has<crate::forces::SpringNode>,
+    ),
+>;
+
 /// Lifecycle stage, built-in part. One pass (split over the compute pool) ages every particle
 /// and finds those to remove; then counters are updated, effects over capacity are culled
 /// oldest first, and the removals are queued.
@@ -106,9 +130,9 @@ type LifeQuery<'w, 's> = Query<
 pub fn lifecycle(
     mut commands: Commands,
     mut q: LifeQuery,
-    ids: Query<(Entity, &ParticleId, &EffectId)>,
+    ids: CullQuery,
+    mut condemned: ResMut<Condemned>,
     mut table: ResMut<EffectTable>,
-    mut orphans: ResMut<OrphanCount>,
     clock: Res<SimClock>,
     par: Res<Parallelism>,
     mut scratch: Local<Parallel<LifecycleScratch>>,
@@ -149,6 +173,18 @@ pub fn lifecycle(
         s.live = None;
         doomed.append(&mut s.doomed);
     }
+    // Particles a stage condemned ([`Condemned`]) go as invalid, unless already doomed.
+    for entity in condemned.0.drain(..) {
+        if doomed.iter().any(|d| d.0 == entity) {
+            continue;
+        }
+        if let Ok((_, _, &effect, _)) = ids.get(entity) {
+            if let Some(n) = alive.get_mut(effect.index()) {
+                *n = n.saturating_sub(1);
+            }
+            doomed.push((entity, effect, Fate::Invalid));
+        }
+    }
     // Removal order does not change any particle's state; sort so it is the same on every run.
     doomed.sort_unstable_by_key(|&(e, ..)| e);
 
@@ -160,36 +196,43 @@ pub fn lifecycle(
         }
     }
     for &(entity, effect, fate) in &doomed {
-        match (fate, table.slot_mut(effect)) {
-            (Fate::Orphan, _) | (_, None) => orphans.0 += 1,
-            (Fate::Invalid, Some(slot)) => slot.stats.invalid += 1,
-            (Fate::Expired, Some(slot)) => slot.stats.expired += 1,
-        }
-        commands.entity(entity).despawn();
+        let reason = match (fate, table.is_live(effect)) {
+            (Fate::Orphan, _) | (_, false) => Removal::Orphan,
+            (Fate::Invalid, true) => Removal::Invalid,
+            (Fate::Expired, true) => Removal::Expired,
+        };
+        // Counted by the census when the removal is applied.
+        remove_particle(&mut commands, entity, reason);
     }
     if over.iter().any(|&o| o) {
         cull_to_capacity(&mut commands, &ids, &mut table, &over, &doomed);
     }
 }
 
-/// Despawns the oldest surviving particles of each over-capacity effect.
+/// Despawns the oldest surviving particles of each over-capacity effect. Nodes of spring
+/// networks are never culled (a structure would lose its pins and shape): they count against
+/// the capacity, and the oldest free particles go first.
 fn cull_to_capacity(
     commands: &mut Commands,
-    ids: &Query<(Entity, &ParticleId, &EffectId)>,
+    ids: &CullQuery,
     table: &mut EffectTable,
     over: &[bool],
     doomed: &[(Entity, EffectId, Fate)],
 ) {
     let doomed: std::collections::HashSet<Entity> = doomed.iter().map(|d| d.0).collect();
-    let mut survivors: Vec<(EffectId, ParticleId, Entity)> = ids
-        .iter()
-        .filter(|(e, _, effect)| {
-            over.get(effect.index()).copied().unwrap_or(false) && !doomed.contains(e)
-        })
-        .map(|(e, id, effect)| (*effect, *id, e))
-        .collect();
-    survivors.sort_unstable_by_key(|&(effect, id, _)| (effect, std::cmp::Reverse(id)));
     let mut kept = vec![0u32; over.len()];
+    let mut survivors: Vec<(EffectId, ParticleId, Entity)> = Vec::new();
+    for (e, id, effect, node) in ids {
+        if !over.get(effect.index()).copied().unwrap_or(false) || doomed.contains(&e) {
+            continue;
+        }
+        if node {
+            kept[effect.index()] += 1;
+        } else {
+            survivors.push((*effect, *id, e));
+        }
+    }
+    survivors.sort_unstable_by_key(|&(effect, id, _)| (effect, std::cmp::Reverse(id)));
     for (effect, _, entity) in survivors {
         let Some(slot) = table.slot_mut(effect) else {
             continue;
@@ -197,8 +240,7 @@ fn cull_to_capacity(
         if kept[effect.index()] < slot.params.capacity {
             kept[effect.index()] += 1;
         } else {
-            commands.entity(entity).despawn();
-            slot.stats.culled += 1;
+            remove_particle(commands, entity, Removal::Culled);
             slot.stats.alive -= 1;
         }
     }

@@ -1,0 +1,130 @@
+//! The world bound and usable particle state: the one definition every stage gates on.
+//!
+//! Mote's state is f32. Beyond about `1e6` m an f32 coordinate resolves no better than 6 cm,
+//! and far beyond it values stop meaning anything (the spacing of f32 at `1e20` is `1e13` m),
+//! so Mote bounds the world at [`MAX_COORDINATE`] on every axis:
+//!
+//! - **presets and settings**: every point (emitter positions, collider centres and
+//!   offsets, field centres, anchors, structure corners) must lie within the bound, and every
+//!   size (radii, half extents, cells) must be at most the bound; validation names the field
+//!   ([`Validator::point`](crate::validate::Validator::point));
+//! - **particles**: the lifecycle stage removes a particle whose state is not finite or whose
+//!   mass is not > 0 ([`state_is_finite`]), counted in
+//!   [`EffectStats::invalid`](crate::EffectStats::invalid). Every kernel takes any finite
+//!   value (Perlin noise reduces its coordinates to its lattice period, the broad phase clamps
+//!   its cell ranges), so a particle far outside the bound, or diverging, is stepped like any
+//!   other and never crashes a stage;
+//! - **coupled particles** (the nodes of a spring network, solved together): a node is usable
+//!   ([`coupled_state_is_usable`]) when its state is finite, its position within the bound,
+//!   and one step cannot carry it out of the world (`dt |v| + dt^2 |F| / m <= MAX_COORDINATE`,
+//!   per axis). A node that is not is left out of its network's forces and solve (so it cannot
+//!   drag its neighbours to infinity: one node under a 1e30 N force, or with a NaN velocity,
+//!   is the only one lost) and removed by the lifecycle stage, counted as invalid;
+//! - **collider entities** outside the bound are left out with the reason
+//!   ([`WorldColliders::invalid`](crate::collide::WorldColliders::invalid)).
+//!
+//! A game with a larger world keeps its particles near the origin (a floating origin, as
+//! large-world engines do) and moves the origin between steps.
+
+use glam::Vec3;
+
+/// Largest coordinate Mote accepts on any axis (m): `1e6`.
+pub const MAX_COORDINATE: f32 = 1e6;
+
+/// Whether `x` lies within the world bound on every axis (`false` for NaN and infinities).
+#[must_use]
+#[inline]
+pub fn in_world(x: Vec3) -> bool {
+    x.abs().max_element() <= MAX_COORDINATE
+}
+
+/// Whether a particle's state can be stepped at all: position, velocity and force finite,
+/// mass finite and > 0.
+#[must_use]
+#[inline]
+pub fn state_is_finite(x: Vec3, v: Vec3, f: Vec3, m: f32) -> bool {
+    x.is_finite() && v.is_finite() && f.is_finite() && m.is_finite() && m > 0.0
+}
+
+/// Whether a node of a coupled solve (a spring network) may take part in it at step `dt`
+/// (s): its state finite, its position within the world bound, and the step's reach
+/// `dt |v| + dt^2 |F| / m` (per axis) within the bound. See the [module docs](self).
+#[must_use]
+#[inline]
+pub fn coupled_state_is_usable(x: Vec3, v: Vec3, f: Vec3, m: f32, dt: f32) -> bool {
+    if !(state_is_finite(x, v, f, m) && in_world(x)) {
+        return false;
+    }
+    let reach = v.abs() * dt + f.abs() * (dt * dt / m);
+    reach.max_element() <= MAX_COORDINATE
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bound_and_reach() {
+        let dt = 1.0 / 60.0;
+        assert!(coupled_state_is_usable(
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::Y,
+            1.0,
+            dt
+        ));
+        assert!(coupled_state_is_usable(
+            Vec3::splat(MAX_COORDINATE),
+            Vec3::ZERO,
+            Vec3::ZERO,
+            1.0,
+            dt
+        ));
+        assert!(!coupled_state_is_usable(
+            Vec3::new(2e6, 0.0, 0.0),
+            Vec3::ZERO,
+            Vec3::ZERO,
+            1.0,
+            dt
+        ));
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let b = Vec3::new(0.0, bad, 0.0);
+            assert!(!coupled_state_is_usable(b, Vec3::ZERO, Vec3::ZERO, 1.0, dt));
+            assert!(!coupled_state_is_usable(Vec3::ZERO, b, Vec3::ZERO, 1.0, dt));
+            assert!(!coupled_state_is_usable(Vec3::ZERO, Vec3::ZERO, b, 1.0, dt));
+            assert!(!coupled_state_is_usable(
+                Vec3::ZERO,
+                Vec3::ZERO,
+                Vec3::ZERO,
+                bad,
+                dt
+            ));
+        }
+        for m in [0.0, -1.0] {
+            assert!(!coupled_state_is_usable(
+                Vec3::ZERO,
+                Vec3::ZERO,
+                Vec3::ZERO,
+                m,
+                dt
+            ));
+        }
+        // 1e30 N on 10 g would move the particle 2.8e28 m in one step at 60 Hz.
+        assert!(!coupled_state_is_usable(
+            Vec3::ZERO,
+            Vec3::ZERO,
+            Vec3::splat(1e30),
+            0.01,
+            dt
+        ));
+        // The largest force that keeps the reach in bound: m MAX / dt^2.
+        let f = 0.01 * MAX_COORDINATE / (dt * dt) * 0.99;
+        assert!(coupled_state_is_usable(
+            Vec3::ZERO,
+            Vec3::ZERO,
+            Vec3::splat(f),
+            0.01,
+            dt
+        ));
+    }
+}

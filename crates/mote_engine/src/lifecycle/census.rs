@@ -1,0 +1,143 @@
+//! The census: every particle's arrival and departure counted in one place, whoever spawned or
+//! despawned it, so that for every effect `spawned - despawned() == alive` between steps.
+//!
+//! A particle is an entity with a [`Position`] and an [`EffectId`]. [`Position`] requires the
+//! rest of a particle's components (bevy's required components), so an entity spawned with
+//! just `(Position, Velocity, Mass, EffectId)` is a whole particle: it gets the defaults
+//! (`Mass` 1 kg, infinite `Lifetime`, no force, age 0, drag factor 1), its
+//! [`PreviousPosition`] equal to its position, and a fresh [`ParticleId`] from the
+//! [`ParticleIdAllocator`] (when it was spawned without one: [`ParticleId::UNASSIGNED`]).
+//!
+//! - **Arrivals** ([`ParticleId`]'s `on_add` hook): a particle of a live effect counts in its
+//!   [`EffectStats::spawned`](crate::EffectStats::spawned) and `alive`: emitted particles,
+//!   structure nodes and the game's own spawns alike. An [`EffectId`] added later to an entity
+//!   that already has a [`Position`] makes it a particle then.
+//! - **Departures** ([`ParticleId`]'s `on_remove` hook): Mote's own removals (the lifecycle
+//!   stage's expiry, invalid state, capacity culls, orphans) go through [`remove_particle`],
+//!   which names the reason; any other removal (the game despawned the particle, or removed
+//!   its `ParticleId`) counts in [`EffectStats::removed_by_game`](crate::EffectStats::removed_by_game)
+//!   and lowers `alive` at once.
+
+use bevy_ecs::lifecycle::HookContext;
+use bevy_ecs::prelude::*;
+use bevy_ecs::world::DeferredWorld;
+
+use super::OrphanCount;
+use crate::components::{EffectId, ParticleId, Position, PreviousPosition};
+use crate::effect::EffectTable;
+use crate::emit::ParticleIdAllocator;
+
+/// Why Mote removes a particle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Removal {
+    /// Its age reached its lifetime (or a collider killed it).
+    Expired,
+    /// Its state was not usable ([`crate::bounds::state_is_usable`]) or its lifetime not > 0.
+    Invalid,
+    /// Its effect was over capacity.
+    Culled,
+    /// Its effect was gone.
+    Orphan,
+}
+
+/// The reason of the removal being applied now; `None` while no Mote removal runs.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub(crate) struct RemovalInProgress(Option<Removal>);
+
+/// Queues the despawn of a particle by Mote, counted under `reason` when it is applied (once,
+/// even when the entity is despawned twice in a step).
+pub fn remove_particle(commands: &mut Commands, entity: Entity, reason: Removal) {
+    commands.queue(move |world: &mut World| {
+        world.get_resource_or_init::<RemovalInProgress>().0 = Some(reason);
+        if let Ok(e) = world.get_entity_mut(entity) {
+            e.despawn();
+        }
+        world.resource_mut::<RemovalInProgress>().0 = None;
+    });
+}
+
+/// `on_add` hook of [`ParticleId`]: admits the entity if it is a particle.
+pub(crate) fn particle_id_added(mut world: DeferredWorld, ctx: HookContext) {
+    admit(&mut world, ctx.entity);
+}
+
+/// `on_add` hook of [`EffectId`]: an entity that already had a [`Position`] (so a
+/// [`ParticleId`]) becomes a particle. Deferred to a command, so that a spawn holding both
+/// components is admitted once, by [`ParticleId`]'s hook, whichever hook runs first.
+pub(crate) fn effect_id_added(mut world: DeferredWorld, ctx: HookContext) {
+    let entity = ctx.entity;
+    if world.get::<ParticleId>(entity) == Some(&ParticleId::UNASSIGNED) {
+        world.commands().queue(move |world: &mut World| {
+            if world.get::<ParticleId>(entity) == Some(&ParticleId::UNASSIGNED) {
+                let mut deferred: DeferredWorld = world.into();
+                admit(&mut deferred, entity);
+            }
+        });
+    }
+}
+
+fn admit(world: &mut DeferredWorld, entity: Entity) {
+    let Some(&effect) = world.get::<EffectId>(entity) else {
+        return;
+    };
+    if !world.entity(entity).contains::<Position>() {
+        return;
+    }
+    if world.get::<ParticleId>(entity) == Some(&ParticleId::UNASSIGNED) {
+        let Some(mut ids) = world.get_resource_mut::<ParticleIdAllocator>() else {
+            return;
+        };
+        let id = ids.allocate();
+        let x = world.get::<Position>(entity).map(|p| p.0);
+        if let Some(mut slot) = world.get_mut::<ParticleId>(entity) {
+            *slot = id;
+        }
+        if let (Some(x), Some(mut previous)) = (x, world.get_mut::<PreviousPosition>(entity)) {
+            previous.0 = x;
+        }
+    }
+    if let Some(mut table) = world.get_resource_mut::<EffectTable>()
+        && let Some(slot) = table.slot_mut(effect)
+    {
+        slot.stats.spawned += 1;
+        slot.stats.alive = slot.stats.alive.saturating_add(1);
+    }
+}
+
+/// `on_remove` hook of [`ParticleId`] (despawns included): counts the departure under the
+/// reason Mote gave, or as the game's.
+pub(crate) fn particle_id_removed(mut world: DeferredWorld, ctx: HookContext) {
+    let entity = ctx.entity;
+    let Some(&effect) = world.get::<EffectId>(entity) else {
+        return;
+    };
+    if world.get::<ParticleId>(entity) == Some(&ParticleId::UNASSIGNED)
+        || !world.entity(entity).contains::<Position>()
+    {
+        return;
+    }
+    let reason = world.get_resource::<RemovalInProgress>().and_then(|r| r.0);
+    if reason == Some(Removal::Orphan) {
+        if let Some(mut orphans) = world.get_resource_mut::<OrphanCount>() {
+            orphans.0 += 1;
+        }
+        return;
+    }
+    let Some(mut table) = world.get_resource_mut::<EffectTable>() else {
+        return;
+    };
+    let Some(slot) = table.slot_mut(effect) else {
+        return;
+    };
+    let stats = &mut slot.stats;
+    match reason {
+        Some(Removal::Expired) => stats.expired += 1,
+        Some(Removal::Invalid) => stats.invalid += 1,
+        Some(Removal::Culled) => stats.culled += 1,
+        Some(Removal::Orphan) => {}
+        None => {
+            stats.removed_by_game += 1;
+            stats.alive = stats.alive.saturating_sub(1);
+        }
+    }
+}
