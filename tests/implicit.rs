@@ -228,6 +228,8 @@ struct Fix {
 struct Net {
     sim: Simulation,
     id: EffectId,
+    /// The advisor's message when `attach_spring_network` refused the network as unstable.
+    refused: Option<String>,
     nodes: Vec<Entity>,
     mass: Vec<f64>,
     pairs: Vec<Pair>,
@@ -288,7 +290,17 @@ impl Net {
             })
             .collect();
         let network = SpringNetwork::new(nodes.clone(), springs, anchors).expect("valid network");
-        attach_spring_network(sim.world_mut(), id, network).expect("nodes are particles");
+        // Attached as a user would; an attach the advisor refuses as unstable is recorded and
+        // then forced, so the tests can watch an unstable method fail.
+        let refused = match attach_spring_network(sim.world_mut(), id, network.clone()) {
+            Ok(_) => None,
+            Err(mote::forces::NetworkError::Unstable(msg)) => {
+                mote::attach_spring_network_unchecked(sim.world_mut(), id, network)
+                    .expect("nodes are particles");
+                Some(msg)
+            }
+            Err(e) => panic!("nodes are particles: {e}"),
+        };
         // The f64 side uses the f32 parameters the engine got.
         let r = |v: f64| f64::from(v as f32);
         let pairs = pairs
@@ -312,6 +324,7 @@ impl Net {
         Net {
             sim,
             id,
+            refused,
             mass: vec![f64::from(mass); x.len()],
             nodes,
             pairs,
@@ -701,6 +714,7 @@ fn stiff_chain_implicit_bounded_symplectic_euler_blows_up_advisor_warns() {
             "{}: {adv:?}",
             m.name()
         );
+        assert!(net.refused.is_none(), "{}: {:?}", m.name(), net.refused);
         for _ in 0..300 {
             net.sim.step();
         }
@@ -738,10 +752,14 @@ fn stiff_chain_implicit_bounded_symplectic_euler_blows_up_advisor_warns() {
             && nums.iter().any(|x| (x / limit - 1.0).abs() <= 1e-3),
         "message must name the method, dt = {dt} and the limit {limit}: {msg}"
     );
+    // The checked attach refused the network with the same verdict.
+    assert_eq!(net.refused.as_deref(), Some(msg.as_str()));
     for _ in 0..300 {
         net.sim.step();
     }
     let stats = net.sim.effect_stats(net.id).unwrap();
+    // Every unstable step is counted while the network lives.
+    assert!(stats.solver.unstable_steps > 0, "{stats:?}");
     let (x, _) = net.state_if_alive();
     let blown = stats.invalid > 0 || x.iter().any(|p| !p.is_finite() || p.length() > 1e3);
     assert!(blown, "symplectic Euler should blow up: {stats:?}, {x:?}");

@@ -478,7 +478,10 @@ pub fn spring_grid(integrator: Integrator, side: usize) -> (Simulation, mote_eng
     };
     let anchors = vec![corner(idx(side - 1, 0)), corner(idx(side - 1, side - 1))];
     let network = SpringNetwork::new(nodes, springs, anchors).expect("valid grid");
-    mote_engine::attach_spring_network(sim.world_mut(), effect, network).expect("grid nodes");
+    // The force-pass timings run the grid under symplectic Euler, unstable at this stiffness
+    // on purpose (only the force pass is timed): attach without the stability check.
+    mote_engine::attach_spring_network_unchecked(sim.world_mut(), effect, network)
+        .expect("grid nodes");
     (sim, effect)
 }
 

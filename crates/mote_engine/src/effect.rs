@@ -495,7 +495,11 @@ impl Effect {
     }
 
     /// Replaces the settings (hot reload) after validating them; on error nothing changes.
-    /// Particles are kept; emitters keep their state by index.
+    /// Particles are kept; emitters keep their state by index. This sees the settings only:
+    /// [`reload_effect`] also checks them against the world's budget and the effect's live
+    /// spring networks. Settings that are unstable for the live networks (set here) still
+    /// run, and every such step is counted in
+    /// [`SolverStats::unstable_steps`](crate::SolverStats::unstable_steps).
     pub fn set_settings(&mut self, settings: EffectSettings) -> Result<(), ValidationErrors> {
         settings.validate()?;
         self.replace(settings);
@@ -894,4 +898,48 @@ pub fn spawn_effect(
         .compile_slot(id, entity, &effect);
     world.entity_mut(entity).insert(effect);
     Ok((entity, id))
+}
+
+/// Replaces the settings of the live effect `effect` (hot reload), checked as
+/// [`spawn_effect`] checks new ones (against the world's [`Budget`]) and, beyond what
+/// [`Effect::set_settings`] can see, against the effect's live particles and spring
+/// networks: a reload whose integrator and step are unstable for them (a cloth's springs under
+/// an explicit method, say, after a reload that dropped its `structures:`) is refused with the
+/// numbers, under the path `integrator`. On error nothing changes. Particles stay; emitters
+/// keep their state.
+pub fn reload_effect(
+    world: &mut World,
+    effect: EffectId,
+    settings: EffectSettings,
+) -> Result<(), ValidationErrors> {
+    let budget = world.get_resource::<Budget>().copied().unwrap_or_default();
+    settings.validate_within(&budget)?;
+    let entity = {
+        let mut q = world.query::<(Entity, &EffectId, &Effect)>();
+        q.iter(world)
+            .find(|(_, e, _)| **e == effect)
+            .map(|(e, ..)| e)
+    };
+    let Some(entity) = entity else {
+        return Err(ValidationErrors(vec![crate::validate::Issue {
+            path: String::new(),
+            message: format!("effect {} is not live", effect.0),
+        }]));
+    };
+    let verdict = crate::step::effect_stability(world, effect, Some(&settings));
+    if let Some(v) = verdict
+        && !v.is_stable()
+    {
+        return Err(ValidationErrors(vec![crate::validate::Issue {
+            path: "integrator".into(),
+            message: format!(
+                "with the effect's live particles and spring networks, {}",
+                v.unstable_message(settings.integrator)
+            ),
+        }]));
+    }
+    if let Some(mut e) = world.get_mut::<Effect>(entity) {
+        e.replace(settings);
+    }
+    Ok(())
 }

@@ -50,12 +50,13 @@ pub use components::{
 };
 pub use effect::{
     Effect, EffectParams, EffectSettings, EffectStats, EffectTable, SolverStats, Stability,
-    spawn_effect,
+    reload_effect, spawn_effect,
 };
 pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};
 pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
 pub use forces::{
-    Anchor, ForceSettings, Spring, SpringDamping, SpringNetwork, attach_spring_network,
+    Anchor, Attractor, ForceSettings, InvalidAttractors, Spring, SpringDamping, SpringNetwork,
+    attach_spring_network, attach_spring_network_unchecked,
 };
 pub use integrate::{Integrator, Limit, SolverSettings, StepLimits, StiffnessRates, Substeps};
 pub use parallel::Parallelism;

@@ -149,6 +149,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     schedule.add_systems(
         (
             crate::effect::sync_effect_table,
+            forces::despawn_orphan_networks,
             fields::refresh_baked_fields,
             integrate::convert_staggered_velocities,
             forces::structures::spawn_structures,

@@ -13,7 +13,7 @@ use crate::integrate::{IntegrationPasses, PassTallies};
 use crate::lifecycle::OrphanCount;
 use crate::parallel::{Parallelism, init_compute_pool};
 use crate::schedule::{ActiveStages, MoteSchedule, MoteSystems, add_mote_systems};
-use crate::step::{live_rates, run_one_stage, run_step};
+use crate::step::{run_one_stage, run_step};
 
 /// Advances [`SimClock`] by one step.
 pub fn advance_clock(world: &mut World) {
@@ -232,30 +232,17 @@ impl Simulation {
     /// of its forces and spring networks, the stable and monotone limits of its integrator,
     /// and the substeps it runs.
     pub fn stability(&mut self, effect: EffectId) -> Option<Stability> {
-        let live = live_rates(&mut self.world);
-        let mut q = self.world.query::<(&crate::effect::Effect, &EffectId)>();
-        let settings = q
-            .iter(&self.world)
-            .find(|(_, e)| **e == effect)
-            .map(|(s, _)| s.settings().clone())?;
-        let rates = live
-            .get(effect.index())
-            .map_or(settings.stiffness_rates(), |r| {
-                r.max(settings.stiffness_rates())
-            });
-        let mut verdict = Stability::assess(
-            settings.integrator,
-            settings.substeps,
-            self.config.dt,
-            rates,
-        );
-        // Fixed collision time stepping runs at least one substep per collision step.
-        let collision_steps = settings.collision.collision_steps(self.config.dt);
-        if collision_steps > verdict.substeps {
-            verdict.substeps = collision_steps;
-            verdict.substep_dt = self.config.dt / f64::from(collision_steps);
-        }
-        Some(verdict)
+        crate::step::effect_stability(&mut self.world, effect, None)
+    }
+
+    /// Replaces a live effect's settings (hot reload), checked against the simulation's
+    /// [`Budget`](crate::Budget) and its live spring networks: [`crate::effect::reload_effect`].
+    pub fn reload_effect(
+        &mut self,
+        effect: EffectId,
+        settings: EffectSettings,
+    ) -> Result<(), ValidationErrors> {
+        crate::effect::reload_effect(&mut self.world, effect, settings)
     }
 
     /// Feeds a frame's time to the fixed-step accumulator and runs the steps that are due, at
@@ -320,6 +307,7 @@ pub fn install_resources(world: &mut World) {
     world.init_resource::<ActiveStages>();
     world.init_resource::<OrphanCount>();
     world.init_resource::<crate::lifecycle::Condemned>();
+    world.init_resource::<crate::forces::InvalidAttractors>();
     world.init_resource::<IntegrationPasses>();
     world.init_resource::<crate::collide::WorldColliders>();
     world.init_resource::<crate::collide::CollisionEvents>();

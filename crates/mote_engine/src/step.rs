@@ -39,9 +39,93 @@ fn set(world: &mut World, stages: ActiveStages) {
 /// spring networks the Gershgorin bound of springs plus per-particle terms over each node's own
 /// mass. Rates that act on one particle add; the largest over particles is kept.
 pub fn live_rates(world: &mut World) -> Vec<StiffnessRates> {
-    // Per effect: stiffness K, air drag D (wind fields included; scaled by each particle's
-    // cross-section s) and spring damping C, so a particle's damping rate is (s D + C) / m.
-    let coeffs: Vec<Option<(f64, f64, f64)>> = {
+    let coeffs = effect_coefficients(world);
+    live_rates_with(world, &coeffs)
+}
+
+fn live_rates_with(world: &mut World, coeffs: &[Option<(f64, f64, f64)>]) -> Vec<StiffnessRates> {
+    let mut out = network_rates_with(world, coeffs);
+    let mut free = world.query_filtered::<(&Mass, &CrossSection, &EffectId), Without<SpringNode>>();
+    for (m, s, e) in free.iter(world) {
+        if let Some(Some((k, d, c))) = coeffs.get(e.index()) {
+            let m = f64::from(m.0);
+            if m > 0.0 {
+                let r = &mut out[e.index()];
+                let d = f64::from(s.0) * d + c;
+                *r = r.max(StiffnessRates::uniform(k / m, d / m));
+            }
+        }
+    }
+    out
+}
+
+/// The stiffest rates of each live effect's spring networks (the network part of
+/// [`live_rates`]), by effect index: what the step driver checks every step, so that a
+/// network made unstable by a hot reload or an attach is counted in
+/// [`SolverStats::unstable_steps`](crate::SolverStats::unstable_steps).
+pub fn network_rates(world: &mut World) -> Vec<StiffnessRates> {
+    let coeffs = effect_coefficients(world);
+    network_rates_with(world, &coeffs)
+}
+
+/// The stable-step advisor for a live effect at the world's step ([`SimClock::dt`]): the
+/// stiffest rates of its settings, its live particles and its spring networks, the stable
+/// and monotone limits of its integrator, and the substeps it runs. With `settings`, the
+/// verdict is for those settings in place of the effect's own (a reload being checked),
+/// with the live particles and networks as they are.
+pub fn effect_stability(
+    world: &mut World,
+    effect: EffectId,
+    settings: Option<&crate::effect::EffectSettings>,
+) -> Option<crate::effect::Stability> {
+    let dt = world
+        .get_resource::<SimClock>()
+        .map_or(crate::effect::DEFAULT_DT, |c| c.dt);
+    let own = {
+        let mut q = world.query::<(&crate::effect::Effect, &EffectId)>();
+        q.iter(world)
+            .find(|(_, e)| **e == effect)
+            .map(|(s, _)| s.settings().clone())?
+    };
+    let settings = settings.unwrap_or(&own);
+    let mut coeffs = vec![None; effect.index() + 1];
+    coeffs[effect.index()] = Some(settings_coefficients(settings));
+    let live = live_rates_with(world, &coeffs);
+    let rates = live[effect.index()].max(settings.stiffness_rates());
+    let mut verdict =
+        crate::effect::Stability::assess(settings.integrator, settings.substeps, dt, rates);
+    // Fixed collision time stepping runs at least one substep per collision step.
+    let collision_steps = settings.collision.collision_steps(dt);
+    if collision_steps > verdict.substeps {
+        verdict.substeps = collision_steps;
+        verdict.substep_dt = dt / f64::from(collision_steps);
+    }
+    Some(verdict)
+}
+
+/// `(K, D, C)` of settings: stiffness of the springs to fixed points, air drag with the
+/// wind-field coupling, spring damping.
+fn settings_coefficients(settings: &crate::effect::EffectSettings) -> (f64, f64, f64) {
+    let f = crate::forces::LinearForces::compile(&settings.forces);
+    let wind: f64 = settings
+        .fields
+        .iter()
+        .map(|field| match field.acts {
+            crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
+            crate::fields::FieldCoupling::Kinematic { .. } => 0.0,
+        })
+        .sum();
+    (
+        f64::from(f.stiffness),
+        f64::from(f.drag) + wind,
+        f64::from(f.damping),
+    )
+}
+
+/// Per effect: stiffness K, air drag D (wind fields included; scaled by each particle's
+/// cross-section s) and spring damping C, so a particle's damping rate is (s D + C) / m.
+fn effect_coefficients(world: &World) -> Vec<Option<(f64, f64, f64)>> {
+    {
         let table = world.resource::<EffectTable>();
         (0..table.id_bound())
             .map(|i| {
@@ -54,19 +138,14 @@ pub fn live_rates(world: &mut World) -> Vec<StiffnessRates> {
                 })
             })
             .collect()
-    };
-    let mut out = vec![StiffnessRates::default(); coeffs.len()];
-    let mut free = world.query_filtered::<(&Mass, &CrossSection, &EffectId), Without<SpringNode>>();
-    for (m, s, e) in free.iter(world) {
-        if let Some(Some((k, d, c))) = coeffs.get(e.index()) {
-            let m = f64::from(m.0);
-            if m > 0.0 {
-                let r = &mut out[e.index()];
-                let d = f64::from(s.0) * d + c;
-                *r = r.max(StiffnessRates::uniform(k / m, d / m));
-            }
-        }
     }
+}
+
+fn network_rates_with(
+    world: &mut World,
+    coeffs: &[Option<(f64, f64, f64)>],
+) -> Vec<StiffnessRates> {
+    let mut out = vec![StiffnessRates::default(); coeffs.len()];
     let mut q = world.query::<(&SpringNetwork, &EffectId)>();
     let mut nodes = world.query::<(&Mass, &CrossSection)>();
     for (net, e) in q.iter(world) {
@@ -107,10 +186,12 @@ pub fn plan_step(world: &mut World) -> u32 {
         .resource::<EffectTable>()
         .iter()
         .any(|(_, s)| matches!(s.params.substeps, Substeps::Auto { .. }));
+    // Automatic substeps follow every live particle; fixed ones are checked against the
+    // networks (the settings' own rates were checked by validation).
     let live = if needs_rates {
         live_rates(world)
     } else {
-        Vec::new()
+        network_rates(world)
     };
     let mut plans = Vec::new();
     {
@@ -121,21 +202,17 @@ pub fn plan_step(world: &mut World) -> u32 {
         for id in ids {
             let slot = table.slot_mut(id).expect("live effect");
             let p = &slot.params;
-            let n = match p.substeps {
-                Substeps::Fixed(n) => n.max(1),
-                auto @ Substeps::Auto { .. } => {
-                    let rates = live
-                        .get(id.index())
-                        .map_or(p.rates, |live| p.rates.max(*live));
-                    let stable = slot.params.cached_stable_limit(rates);
-                    let n = auto.count(dt, stable);
-                    if !stable.allows(dt / f64::from(n)) {
-                        // Not even the most substeps make it stable: counted, never silent.
-                        slot.stats.solver.unstable_steps += 1;
-                    }
-                    n
-                }
-            };
+            let rates = live
+                .get(id.index())
+                .map_or(p.rates, |live| p.rates.max(*live));
+            let substeps = p.substeps;
+            let stable = slot.params.cached_stable_limit(rates);
+            let n = substeps.count(dt, stable);
+            if !stable.allows(dt / f64::from(n)) {
+                // Unstable at the substeps it runs (fixed ones too small, or not even the
+                // most automatic ones enough): the step runs, counted, never silent.
+                slot.stats.solver.unstable_steps += 1;
+            }
             // Fixed collision time stepping: at least one substep per collision step.
             let n = n.max(slot.params.collision.collision_steps(dt));
             slot.stats.solver.substeps = n;

@@ -116,15 +116,51 @@ pub struct Attractor {
     pub softening: f32,
 }
 
+/// The [`Attractor`] entities left out of the last force pass, and why, in entity order:
+/// a strength `gm` that is not finite, a softening that is not finite or < 0, a position that
+/// is not finite or outside the world bound ([`crate::bounds`]). Never silently: check this
+/// after adding attractors from untrusted data.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct InvalidAttractors(pub Vec<(Entity, String)>);
+
+impl Attractor {
+    /// Why this attractor at `at` cannot act, if it cannot.
+    #[must_use]
+    pub fn problem(&self, at: Vec3) -> Option<String> {
+        if !self.gm.is_finite() {
+            Some(format!("strength gm {} is not finite", self.gm))
+        } else if !(self.softening.is_finite() && self.softening >= 0.0) {
+            Some(format!(
+                "softening {} is not finite and >= 0",
+                self.softening
+            ))
+        } else if !crate::bounds::in_world(at) {
+            Some(format!(
+                "position {at} is not finite or lies outside the world bound of {:e} m",
+                crate::bounds::MAX_COORDINATE
+            ))
+        } else {
+            None
+        }
+    }
+}
+
 /// Accumulate-forces stage, built-in part: the pulls of every [`Attractor`] on its effect's
-/// particles, and their reactions on attractors that are particles.
+/// particles, and their reactions on attractors that are particles. A bad attractor
+/// ([`Attractor::problem`]) is left out and listed in [`InvalidAttractors`].
 #[allow(clippy::type_complexity)]
 pub fn accumulate_attractors(
     attractors: Query<(Entity, &Attractor, &Position)>,
     mut particles: Query<(Entity, &Position, &Mass, &EffectId, &mut Force)>,
     passes: Res<IntegrationPasses>,
+    invalid: Option<ResMut<InvalidAttractors>>,
 ) {
+    let mut bad = Vec::new();
     for (source, attractor, at) in &attractors {
+        if let Some(why) = attractor.problem(at.0) {
+            bad.push((source, why));
+            continue;
+        }
         if !passes.wants_forces(attractor.effect.index()) {
             continue;
         }
@@ -139,6 +175,12 @@ pub fn accumulate_attractors(
         }
         if let Ok((.., mut force)) = particles.get_mut(source) {
             force.0 += reaction;
+        }
+    }
+    if let Some(mut invalid) = invalid {
+        bad.sort_unstable_by_key(|b| b.0);
+        if invalid.0 != bad {
+            invalid.0 = bad;
         }
     }
 }

@@ -30,12 +30,12 @@ pub mod structures;
 pub use drag::drag_force;
 pub use gravity::gravity_force;
 pub use interact::{
-    Attractor, MutualGravitySettings, MutualScratch, accumulate_attractors,
+    Attractor, InvalidAttractors, MutualGravitySettings, MutualScratch, accumulate_attractors,
     accumulate_mutual_gravity,
 };
 pub use network::{
     Anchor, NetworkError, Spring, SpringNetwork, SpringNode, accumulate_spring_forces,
-    attach_spring_network,
+    attach_spring_network, attach_spring_network_unchecked, despawn_orphan_networks,
 };
 pub use point_gravity::{PointGravity, point_gravity_force};
 pub use spring::{

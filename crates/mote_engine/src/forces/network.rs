@@ -129,6 +129,9 @@ pub enum NetworkError {
     /// A node already belongs to a network.
     #[error("node {0} already belongs to a spring network")]
     AlreadyInNetwork(usize),
+    /// The effect's integrator and step are unstable with the network's springs.
+    #[error("the network makes its effect unstable: {0}")]
+    Unstable(String),
 }
 
 /// Springs between particles of one effect, on an entity of its own (with the effect's
@@ -141,7 +144,13 @@ pub enum NetworkError {
 /// `M + c_x H + c_v C` (mass, stiffness and damping blocks, [`pair_spring_jacobian`]) is
 /// sparse, symmetric and positive definite, and is solved by preconditioned conjugate
 /// gradients without forming it.
+///
+/// When the network entity is despawned (or its `SpringNetwork` removed), its nodes become
+/// free particles again (their [`SpringNode`] is removed, so they are integrated one by one);
+/// when its effect is gone, the emit stage despawns the network
+/// ([`despawn_orphan_networks`]).
 #[derive(Component, Clone, Debug, PartialEq)]
+#[component(on_remove = free_network_nodes)]
 pub struct SpringNetwork {
     nodes: Vec<Entity>,
     springs: Vec<Spring>,
@@ -320,8 +329,37 @@ pub struct SpringNode {
 }
 
 /// Adds a network to `effect`: checks that every node is a particle of that effect and in no
-/// other network, marks the nodes, and spawns the network's entity (returned).
+/// other network, and that the effect's integrator stays stable with the network's springs at
+/// the world's step ([`NetworkError::Unstable`], with the numbers and the fix); marks the
+/// nodes, and spawns the network's entity (returned).
 pub fn attach_spring_network(
+    world: &mut World,
+    effect: EffectId,
+    network: SpringNetwork,
+) -> Result<Entity, NetworkError> {
+    let entity = attach_spring_network_unchecked(world, effect, network)?;
+    // The effect's method must stay stable with the network (the advisor's verdict at the
+    // world's step, as `Simulation::stability` gives it); otherwise the attach is undone.
+    if let Some(verdict) = crate::step::effect_stability(world, effect, None)
+        && !verdict.is_stable()
+    {
+        let integrator = world
+            .query::<(&crate::effect::Effect, &EffectId)>()
+            .iter(world)
+            .find(|(_, e)| **e == effect)
+            .map(|(s, _)| s.settings().integrator)
+            .unwrap_or_default();
+        world.despawn(entity);
+        world.flush();
+        return Err(NetworkError::Unstable(verdict.unstable_message(integrator)));
+    }
+    Ok(entity)
+}
+
+/// [`attach_spring_network`] without the stability check: for experiments and benchmarks
+/// that run a network at a step its integrator is unstable at on purpose. Every such step is
+/// counted in [`SolverStats::unstable_steps`](crate::SolverStats::unstable_steps).
+pub fn attach_spring_network_unchecked(
     world: &mut World,
     effect: EffectId,
     network: SpringNetwork,
@@ -414,6 +452,48 @@ pub fn accumulate_spring_forces(
             if let Ok((_, _, mut force)) = nodes.get_mut(node) {
                 force.0 += *f;
             }
+        }
+    }
+}
+
+/// `on_remove` hook of [`SpringNetwork`]: its nodes (those still marked as its own) lose their
+/// [`SpringNode`] and move on as free particles.
+fn free_network_nodes(
+    mut world: bevy_ecs::world::DeferredWorld,
+    ctx: bevy_ecs::lifecycle::HookContext,
+) {
+    let network = ctx.entity;
+    let Some(net) = world.get::<SpringNetwork>(network) else {
+        return;
+    };
+    let nodes: Vec<Entity> = net
+        .nodes
+        .iter()
+        .copied()
+        .filter(|&n| {
+            world
+                .get::<SpringNode>(n)
+                .is_some_and(|s| s.network == network)
+        })
+        .collect();
+    let mut commands = world.commands();
+    for node in nodes {
+        if let Ok(mut e) = commands.get_entity(node) {
+            e.try_remove::<SpringNode>();
+        }
+    }
+}
+
+/// Emit stage: despawns the spring networks whose effect is gone (their nodes are then free
+/// particles of a gone effect, which the lifecycle stage removes as orphans).
+pub fn despawn_orphan_networks(
+    mut commands: Commands,
+    networks: Query<(Entity, &EffectId), With<SpringNetwork>>,
+    table: Res<crate::effect::EffectTable>,
+) {
+    for (entity, effect) in &networks {
+        if !table.is_live(*effect) {
+            commands.entity(entity).despawn();
         }
     }
 }

@@ -7,7 +7,9 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use super::network::{Anchor, NetworkError, Spring, SpringNetwork, attach_spring_network};
+use super::network::{
+    Anchor, NetworkError, Spring, SpringNetwork, attach_spring_network_unchecked,
+};
 use super::spring::SpringDamping;
 use crate::components::{EffectId, ParticleBundle, Position};
 use crate::effect::EffectTable;
@@ -466,7 +468,9 @@ pub fn build_structure(
         })
         .collect();
     let network = SpringNetwork::new(b.nodes, springs, anchors.clone())?;
-    let entity = attach_spring_network(b.world, effect, network)?;
+    // The structure's stability was checked with the settings (`StructureSettings::rates`
+    // in validation); a step that is unstable after all is counted in `unstable_steps`.
+    let entity = attach_spring_network_unchecked(b.world, effect, network)?;
     if motion != PinMotion::Fixed {
         for (i, a) in anchors.iter().enumerate() {
             b.world.spawn(MovingPin {
@@ -500,7 +504,8 @@ pub fn spawn_structures(world: &mut World) {
         }
         for s in &structures {
             // Validated with the settings; a failure here would be a bug, not bad input.
-            let _ = build_structure(world, id, s);
+            let built = build_structure(world, id, s);
+            debug_assert!(built.is_ok(), "{built:?}");
         }
         world.entity_mut(entity).insert(StructuresBuilt);
     }
