@@ -343,8 +343,6 @@ fn heightfield_preset(nx: u64, nz: u64, heights: &str) -> String {
 
 // Item 2
 #[test]
-#[ignore = "bug: HeightfieldSettings::validate computes (nx + 1) * (nz + 1) in usize before \
-            rejecting nx and nz, which overflows (a debug panic) for nx = nz = 4294967295"]
 fn preset_heightfield_with_huge_nx_is_a_validation_error() {
     // nx = nz = 4294967295 (u32::MAX) with given heights: (nx + 1)(nz + 1) = 2^64 heights,
     // one more than usize holds on a 64-bit machine, so no size arithmetic may come first.
@@ -755,9 +753,6 @@ fn spring_network_loses_only_the_bad_node() {
 
 // Item 5
 #[test]
-#[ignore = "bug: a node condemned for a 1e30 N force is left out of the Newton matrix but its \
-            springs still act in the force passes (gather_states checks only position and \
-            velocity), so Newton diverges and drags its neighbours metres in one step"]
 fn spring_network_huge_force_does_not_drag_neighbours() {
     for name in ["cloth.ron", "rope.ron"] {
         let Faulted {

@@ -577,8 +577,9 @@ pub struct EffectStats {
     pub expired: u64,
     /// Particles despawned because the effect was over capacity (oldest first).
     pub culled: u64,
-    /// Particles removed because their state was not usable ([`crate::bounds`]: not finite,
-    /// outside the world bound, a mass that is not > 0).
+    /// Particles removed because their state was not usable: a position, velocity or force
+    /// that is not finite, a mass or lifetime that is not > 0, or a spring-network node whose
+    /// state would poison its network's solve ([`crate::bounds`]).
     pub invalid: u64,
     /// Particles the game removed itself (despawned, or their `ParticleId` removed), counted
     /// when it happens ([`crate::lifecycle::census`]).

@@ -200,8 +200,9 @@ impl HeightfieldSettings {
         }
         match &self.heights {
             Heights::Values(values) => {
-                let want = (self.nx as usize + 1) * (self.nz as usize + 1);
-                if values.len() != want {
+                // In u128: (nx + 1)(nz + 1) overflows 64 bits at nx = nz = u32::MAX.
+                let want = (u128::from(self.nx) + 1) * (u128::from(self.nz) + 1);
+                if values.len() as u128 != want {
                     v.fail(
                         "heights",
                         format!(

@@ -437,6 +437,7 @@ pub fn accumulate_spring_forces(
     networks: Query<(&SpringNetwork, &EffectId)>,
     mut nodes: Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
     passes: Res<crate::integrate::IntegrationPasses>,
+    condemned: Option<Res<crate::lifecycle::Condemned>>,
     mut scratch: Local<SpringScratch>,
 ) {
     let (x, v, present, f) = &mut *scratch;
@@ -445,6 +446,15 @@ pub fn accumulate_spring_forces(
             continue;
         }
         gather_states(network, &nodes, x, v, present);
+        // A node the integrate stage left out of the solve this step acts on nobody: the
+        // forces stay consistent with the solve's matrix.
+        if let Some(condemned) = &condemned
+            && !condemned.0.is_empty()
+        {
+            for (p, node) in present.iter_mut().zip(&network.nodes) {
+                *p &= !condemned.0.contains(node);
+            }
+        }
         f.clear();
         f.resize(x.len(), Vec3::ZERO);
         network.forces_of_present(x, v, present, f);
