@@ -1036,3 +1036,295 @@ fn far_colliders_are_invalid_and_floor_boxes_still_hold() {
     }
     assert_eq!(world.invalid.len(), 2, "the floor boxes are valid");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Item 7: springs checked for stability on attach and reload; unstable steps counted.
+
+/// cloth.ron with `SymplecticEuler` and no `structures:`: what a hot reload that dropped the
+/// structures and switched method asks for. Its settings alone are valid (nothing stiff is
+/// left in them); its live cloth is not stable under it at 1/60 s.
+fn cloth_reloaded_explicit() -> EffectSettings {
+    EffectSettings {
+        integrator: Integrator::SymplecticEuler,
+        structures: Vec::new(),
+        ..preset("cloth.ron")
+    }
+}
+
+// Item 7
+#[test]
+fn reload_unstable_for_live_networks_is_refused_and_direct_set_settings_is_counted() {
+    let (mut sim, id) = sim_of(preset("cloth.ron"));
+    for _ in 0..3 {
+        sim.step();
+    }
+    let settings = cloth_reloaded_explicit();
+    assert!(settings.validate().is_ok(), "the settings alone are valid");
+    // The advisor with the live cloth: the cloth's springs bound the rates, so symplectic
+    // Euler's limit w < 2 fails at 1/60 s.
+    let err = sim
+        .reload_effect(id, settings.clone())
+        .expect_err("unstable with the live cloth");
+    assert_eq!(err.0[0].path, "integrator");
+    assert!(
+        err.0[0].message.contains("SymplecticEuler") && err.0[0].message.contains("unstable"),
+        "{err}"
+    );
+    // Nothing changed: the cloth keeps its method and stays bounded.
+    let effect = {
+        let mut q = sim.world_mut().query::<(&mote::Effect, &EffectId)>();
+        q.iter(sim.world())
+            .find(|(_, e)| **e == id)
+            .map(|(s, _)| s.settings().integrator)
+    };
+    assert_eq!(effect, Some(Integrator::ImplicitCompromise));
+    for _ in 0..20 {
+        sim.step();
+    }
+    assert_eq!(sim.effect_stats(id).unwrap().solver.unstable_steps, 0);
+
+    // Bypassing the check (`Effect::set_settings` sees the settings only): every step is
+    // counted as unstable, never silently.
+    {
+        let mut q = sim.world_mut().query::<(&mut mote::Effect, &EffectId)>();
+        let w = sim.world_mut();
+        let (mut effect, _) = q.iter_mut(w).find(|(_, e)| **e == id).unwrap();
+        effect.set_settings(settings).expect("valid alone");
+    }
+    for _ in 0..5 {
+        sim.step();
+    }
+    let unstable = sim.effect_stats(id).unwrap().solver.unstable_steps;
+    assert!(unstable >= 1, "unstable steps must be counted: {unstable}");
+    let verdict = sim.stability(id).unwrap();
+    assert!(!verdict.is_stable(), "{verdict:?}");
+}
+
+// Item 7
+#[test]
+fn attach_refuses_a_network_its_explicit_method_is_unstable_with() {
+    let (mut sim, id) = sim_of(EffectSettings {
+        integrator: Integrator::SymplecticEuler,
+        ..EffectSettings::default()
+    });
+    let a = sim
+        .world_mut()
+        .spawn((Position(Vec3::ZERO), EffectId(id.0)))
+        .id();
+    let b = sim
+        .world_mut()
+        .spawn((Position(Vec3::new(0.1, 0.0, 0.0)), EffectId(id.0)))
+        .id();
+    // K = 1e4 N over L = 0.1 m: axial 1e5 N/m on 1 kg nodes; Gershgorin 2e5 1/s^2, so
+    // w = dt sqrt(2e5) = 7.5 at 1/60 s, far past symplectic Euler's w < 2.
+    let net = || {
+        SpringNetwork::new(vec![a, b], vec![Spring::new(0, 1, 1e4, 0.1)], Vec::new())
+            .expect("valid network")
+    };
+    // Before any step, the advisor already sees the effect (its table entry exists).
+    assert!(sim.stability(id).unwrap().is_stable());
+    let err = mote::attach_spring_network(sim.world_mut(), id, net()).expect_err("unstable");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("SymplecticEuler") && msg.contains("largest stable dt"),
+        "{msg}"
+    );
+    // Undone: no network, no node marks, the advisor still says stable.
+    assert_eq!(
+        sim.world_mut()
+            .query::<&SpringNetwork>()
+            .iter(sim.world())
+            .count(),
+        0
+    );
+    assert!(sim.world().get::<SpringNode>(a).is_none());
+    assert!(sim.stability(id).unwrap().is_stable());
+    // Unchecked, the advisor says unstable before the first step (with the numbers) and
+    // every step is counted.
+    mote::attach_spring_network_unchecked(sim.world_mut(), id, net()).expect("forced");
+    let verdict = sim.stability(id).unwrap();
+    assert!(!verdict.is_stable(), "{verdict:?}");
+    let omega2 = verdict.limits.rates.omega2;
+    assert!(
+        (omega2 / 2e5 - 1.0).abs() < 1e-6,
+        "Gershgorin 2 K/(L m) = 2e5: {omega2}"
+    );
+    sim.step();
+    assert_eq!(sim.effect_stats(id).unwrap().solver.unstable_steps, 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Item 8: attractors validated.
+
+// Item 8
+#[test]
+fn bad_attractors_are_left_out_and_listed() {
+    let (mut sim, id) = sim_of(preset("fountain.ron"));
+    for _ in 0..30 {
+        sim.step();
+    }
+    let alive = sim.effect_stats(id).unwrap().alive;
+    assert!(alive > 500, "{alive}");
+    let bad = [
+        (Vec3::ZERO, f32::NAN, 0.1),
+        (Vec3::ZERO, f32::INFINITY, 0.1),
+        (Vec3::new(f32::NAN, 0.0, 0.0), 1.0, 0.1),
+        (Vec3::new(0.0, f32::INFINITY, 0.0), 1.0, 0.1),
+        (Vec3::ZERO, 1.0, -1.0),
+    ];
+    let entities: Vec<Entity> = bad
+        .iter()
+        .map(|&(x, gm, softening)| {
+            sim.world_mut()
+                .spawn((
+                    Position(x),
+                    mote::Attractor {
+                        effect: id,
+                        gm,
+                        softening,
+                    },
+                ))
+                .id()
+        })
+        .collect();
+    sim.step();
+    let stats = sim.effect_stats(id).unwrap();
+    // Nobody was poisoned: no particle went invalid (it was all 1825 before the fix).
+    assert_eq!(stats.invalid, 0, "{stats:?}");
+    assert_all_finite(&mut sim, id, "fountain with bad attractors");
+    let listed = &sim.world().resource::<mote::InvalidAttractors>().0;
+    let mut want = entities.clone();
+    want.sort_unstable();
+    assert_eq!(listed.iter().map(|l| l.0).collect::<Vec<_>>(), want);
+    assert!(listed.iter().all(|(_, why)| !why.is_empty()));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Item 10: despawning a spring network frees its nodes; an effect's networks go with it.
+
+// Item 10
+#[test]
+fn despawned_network_frees_its_nodes_and_effects_take_their_networks() {
+    let (mut sim, id) = sim_of(preset("rope.ron"));
+    for _ in 0..3 {
+        sim.step();
+    }
+    let network = {
+        let mut q = sim
+            .world_mut()
+            .query_filtered::<Entity, With<SpringNetwork>>();
+        q.iter(sim.world()).next().expect("the rope's network")
+    };
+    let before = nodes(&mut sim);
+    sim.world_mut().despawn(network);
+    assert!(nodes(&mut sim).is_empty(), "no node keeps a SpringNode");
+    // Free particles now: one step of symplectic Euler under gravity alone (rope.ron has
+    // drag too, so compare the fall with |g| dt, within the drag's share of it).
+    let (e, _, _, v0) = before[before.len() / 2];
+    sim.step();
+    let v1 = sim.world().get::<Velocity>(e).unwrap().0;
+    let dv = v1.y - v0.y;
+    let g_dt = G / 60.0;
+    assert!(
+        (dv - g_dt).abs() < 0.05 * g_dt.abs(),
+        "a freed node falls: dv {dv}, g dt {g_dt}"
+    );
+
+    // Despawning an effect despawns its networks at the next step.
+    let (mut sim, id2) = sim_of(preset("cloth.ron"));
+    for _ in 0..2 {
+        sim.step();
+    }
+    let effect_entity = sim
+        .world()
+        .resource::<mote::EffectTable>()
+        .slot(id2)
+        .unwrap()
+        .entity;
+    sim.world_mut().despawn(effect_entity);
+    sim.step();
+    let left = sim
+        .world_mut()
+        .query::<&SpringNetwork>()
+        .iter(sim.world())
+        .count();
+    assert_eq!(left, 0, "no network outlives its effect");
+    let _ = id;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Item 11: thin colliders warned about under interference detection.
+
+/// Rain at about 10 m/s onto a 5 cm roof: `v dt = 10/60 = 0.167 m`, over half the roof's
+/// thickness (0.025 m), so interference detection lets drops through.
+fn rain_on_a_thin_roof(detection: &str) -> String {
+    format!(
+        "(
+    dt: 0.016666668,
+    capacity: 5000,
+    emitters: [(
+        position: (0.0, 6.0, 0.0),
+        rate: 600.0,
+        shape: Box(half_extents: (1.0, 0.0, 1.0)),
+        direction: (0.0, -1.0, 0.0),
+        speed: (5.0, 6.0),
+        mass: (0.001, 0.001),
+        lifetime: (3.0, 3.0),
+    )],
+    forces: [Gravity(0.0, -9.81, 0.0)],
+    colliders: [
+        Plane(normal: (0.0, 1.0, 0.0), offset: 0.0),
+        Box(center: (0.0, 1.0, 0.0), half_extents: (2.0, 0.025, 2.0)),
+    ],
+    collision: (detection: {detection}),
+)"
+    )
+}
+
+// Item 11
+#[test]
+fn thin_colliders_are_warned_about_with_the_numbers_and_the_fix() {
+    let settings = mote::preset::parse_preset(&rain_on_a_thin_roof("Interference"), "rain.ron")
+        .expect("valid");
+    // The bound: a ground plane below the emitter caps the speed by energy. The emitter
+    // stands 6 m up and its box reaches |(1, 0, 1)| = sqrt(2) m from it, so
+    // h = 6 + sqrt(2) and v = sqrt(6^2 + 2 9.81 h) = 13.47 m/s, below v0 + g T = 35.4.
+    let v = settings.speed_bound().unwrap();
+    let h = 6.0 + 2.0f64.sqrt();
+    let energy = (36.0 + 2.0 * 9.81 * h).sqrt();
+    assert!((v - energy).abs() < 1e-3, "{v} vs {energy}");
+    let advice = settings.advisories();
+    let roof: Vec<_> = advice.iter().filter(|a| a.path == "colliders[1]").collect();
+    assert_eq!(roof.len(), 1, "{advice:?}");
+    let m = &roof[0].message;
+    assert!(
+        m.contains("Continuous") && m.contains("dt_collision") && m.contains("0.0250"),
+        "{m}"
+    );
+    // The plane has no far side: no warning for it.
+    assert!(
+        advice.iter().all(|a| a.path != "colliders[0]"),
+        "{advice:?}"
+    );
+    // Continuous detection: no warning, and no drop gets through the roof.
+    let settings =
+        mote::preset::parse_preset(&rain_on_a_thin_roof("Continuous"), "rain.ron").expect("valid");
+    assert!(
+        settings
+            .advisories()
+            .iter()
+            .all(|a| a.path != "colliders[1]"),
+        "continuous detection needs no warning"
+    );
+    let (mut sim, id) = sim_of(settings);
+    for _ in 0..120 {
+        sim.step();
+        for (_, pid, x, _) in particles_of(&mut sim, id) {
+            let under_roof = x.x.abs() < 1.0 && x.z.abs() < 1.0;
+            assert!(
+                !(under_roof && x.y < 0.975 - 1e-4),
+                "drop {pid} went through the roof: {x}"
+            );
+        }
+    }
+}

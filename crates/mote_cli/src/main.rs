@@ -370,7 +370,13 @@ fn validate(presets: &[PathBuf]) -> ExitCode {
     for path in presets {
         match load_preset(path) {
             Ok(settings) => {
-                println!("{}: ok", path.display());
+                // The estimate the budget checks (`mote_engine::budget`): the particles at capacity.
+                println!(
+                    "{}: ok (capacity {} particles, about {} at capacity)",
+                    path.display(),
+                    settings.capacity,
+                    mote_engine::budget::human_bytes(settings.estimated_bytes())
+                );
                 let src = std::fs::read_to_string(path).unwrap_or_default();
                 for advice in advisories(&settings, &src, &path.display().to_string()) {
                     println!("{advice}");

@@ -109,7 +109,13 @@ fn validate_reports_ok_and_errors_with_line_and_column() {
 
     let out = mote(&["validate", &good]);
     assert_eq!(out.status.code(), Some(0));
-    assert!(String::from_utf8_lossy(&out.stdout).contains(": ok"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains(": ok"));
+    // Each effect's estimated memory at its capacity (the budget's estimate), in words.
+    assert!(
+        stdout.contains("particles, about") && stdout.contains("at capacity"),
+        "{stdout}"
+    );
 
     let out = mote(&["validate", &good, &bad_s]);
     assert_eq!(out.status.code(), Some(1), "{out:?}");

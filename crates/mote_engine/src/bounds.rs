@@ -35,7 +35,8 @@ pub const MAX_COORDINATE: f32 = 1e6;
 #[must_use]
 #[inline]
 pub fn in_world(x: Vec3) -> bool {
-    x.abs().max_element() <= MAX_COORDINATE
+    // Per lane: `max_element` would skip a NaN lane (f32::max ignores NaN).
+    x.abs().cmple(Vec3::splat(MAX_COORDINATE)).all()
 }
 
 /// Whether a particle's state can be stepped at all: position, velocity and force finite,
@@ -56,7 +57,7 @@ pub fn coupled_state_is_usable(x: Vec3, v: Vec3, f: Vec3, m: f32, dt: f32) -> bo
         return false;
     }
     let reach = v.abs() * dt + f.abs() * (dt * dt / m);
-    reach.max_element() <= MAX_COORDINATE
+    reach.cmple(Vec3::splat(MAX_COORDINATE)).all()
 }
 
 #[cfg(test)]
@@ -66,6 +67,13 @@ mod tests {
     #[test]
     fn bound_and_reach() {
         let dt = 1.0 / 60.0;
+        for bad in [f32::NAN, f32::INFINITY, 2e6] {
+            for axis in 0..3 {
+                let mut x = Vec3::ZERO;
+                x[axis] = bad;
+                assert!(!in_world(x), "{x}");
+            }
+        }
         assert!(coupled_state_is_usable(
             Vec3::ZERO,
             Vec3::X,

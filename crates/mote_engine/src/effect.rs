@@ -349,11 +349,98 @@ impl EffectSettings {
         Stability::assess(self.integrator, self.substeps, self.dt, rates)
     }
 
+    /// The fastest an emitted particle can move (m/s), an upper bound for the advisor: the
+    /// emitters' largest speed plus gravity's pull over the longest lifetime, `v0 + |g| T`;
+    /// when a ground plane (a plane collider facing up against gravity) lies below the
+    /// emitter, energy bounds it too, `sqrt(v0^2 + 2 |g| h)` with `h` the emitter's height
+    /// above that plane (a bounce gives no energy back); with air drag it is capped at the
+    /// terminal speed `m |g| / (s D)` (when that exceeds `v0`), for the heaviest mass and
+    /// smallest drag factor. Wind fields and springs are not counted. `None` without
+    /// emitters.
+    #[must_use]
+    pub fn speed_bound(&self) -> Option<f64> {
+        let forces = LinearForces::compile(&self.forces);
+        let g = f64::from(forces.gravity.length());
+        let drag = f64::from(forces.drag);
+        let up = -forces.gravity.normalize_or_zero();
+        // Ground planes: unit normal within 60 degrees of "up".
+        let grounds: Vec<crate::collide::shapes::PlaneShape> = self
+            .colliders
+            .iter()
+            .filter_map(|c| match c {
+                ColliderSettings::Plane(p) => Some(p.plane()),
+                _ => None,
+            })
+            .filter(|p| p.normal.dot(up) > 0.5)
+            .collect();
+        self.emitters
+            .iter()
+            .map(|e| {
+                let v0 = f64::from(e.speed.max());
+                let mut free = v0 + g * f64::from(e.lifetime.max());
+                // The highest point the shape can place a particle, above each ground.
+                let reach = f64::from(e.shape.extent());
+                for p in &grounds {
+                    let h = f64::from(p.normal.dot(e.position) - p.offset)
+                        / f64::from(p.normal.dot(up))
+                        + reach;
+                    if h >= 0.0 {
+                        free = free.min((v0 * v0 + 2.0 * g * h).sqrt());
+                    }
+                }
+                let s = f64::from(e.cross_section.min());
+                if drag > 0.0 && s > 0.0 {
+                    let terminal = f64::from(e.mass.max()) * g / (s * drag);
+                    free.min(v0.max(terminal))
+                } else {
+                    free
+                }
+            })
+            .reduce(f64::max)
+    }
+
+    /// Advice for colliders thin enough that interference detection lets particles through:
+    /// it sees a collision only when a step ends inside the collider, so it needs
+    /// `v dt < w / 2` (`w` the collider's [thickness](ColliderSettings::thickness)); with the
+    /// advisor's [`speed_bound`](Self::speed_bound) and the (collision) step, each collider
+    /// that fails it gets a warning with the numbers and the fix.
+    fn thin_collider_advisories(&self, out: &mut Vec<crate::validate::Issue>) {
+        if self.collision.detection != crate::collide::Detection::Interference {
+            return;
+        }
+        let Some(v) = self.speed_bound() else {
+            return;
+        };
+        let steps = f64::from(self.collision.collision_steps(self.dt).max(1));
+        let step = self.dt / steps;
+        for (i, c) in self.colliders.iter().enumerate() {
+            let Some(w) = c.thickness().map(f64::from) else {
+                continue;
+            };
+            if v * step >= 0.5 * w {
+                let fix = 0.5 * w / v;
+                out.push(crate::validate::Issue {
+                    path: format!("colliders[{i}]"),
+                    message: format!(
+                        "a collider {w:.4} m thick can be crossed in one step: particles reach \
+                         about {v:.3} m/s, so v dt = {:.4} m >= w / 2 = {:.4} m under \
+                         interference detection; use `collision: (detection: Continuous)`, or \
+                         `dt_collision: Some(s)` with s < {fix:.6} s",
+                        v * step,
+                        0.5 * w
+                    ),
+                });
+            }
+        }
+    }
+
     /// Advice that does not make the settings invalid: a (sub)step at which drag decay is not
-    /// monotone (the velocity overshoots and oscillates in sign), with the numbers.
+    /// monotone (the velocity overshoots and oscillates in sign), and colliders thin enough for
+    /// particles to pass through under interference detection, with the numbers.
     #[must_use]
     pub fn advisories(&self) -> Vec<crate::validate::Issue> {
         let mut out = Vec::new();
+        self.thin_collider_advisories(&mut out);
         let advice = self.stability(self.stiffness_rates());
         if let Some(message) = advice.monotone_message(self.integrator) {
             out.push(crate::validate::Issue {

@@ -101,6 +101,20 @@ impl ColliderSettings {
         }
     }
 
+    /// The collider's thinnest extent (m), for the tunnelling advice of interference
+    /// detection: a box's smallest full extent `2 min(half_extents)`, a solid sphere's or a
+    /// capsule's diameter; `None` for half-spaces that have no far side (planes,
+    /// heightfields, hollow spheres).
+    #[must_use]
+    pub fn thickness(&self) -> Option<f32> {
+        match self {
+            ColliderSettings::Box(b) => Some(2.0 * b.half_extents.min_element()),
+            ColliderSettings::Sphere(s) if !s.hollow => Some(2.0 * s.radius),
+            ColliderSettings::Capsule(c) => Some(2.0 * c.radius),
+            _ => None,
+        }
+    }
+
     /// The shape and material.
     #[must_use]
     pub fn compile(&self) -> (shapes::Shape, Material) {

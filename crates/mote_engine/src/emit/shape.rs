@@ -61,6 +61,17 @@ impl Shape {
         }
     }
 
+    /// The farthest the shape places a particle from the emitter position (m).
+    #[must_use]
+    pub fn extent(&self) -> f32 {
+        match *self {
+            Shape::Point => 0.0,
+            Shape::Sphere { radius } => radius,
+            Shape::Box { half_extents } => half_extents.length(),
+            Shape::Cone { half_angle, height } => height / half_angle.cos(),
+        }
+    }
+
     /// Samples an offset from the emitter position and, for shapes that set it, the direction
     /// of travel (`None`: use the emitter's direction and spread).
     pub fn sample(&self, axis: Vec3, rng: &mut impl Rng) -> (Vec3, Option<Vec3>) {
