@@ -329,14 +329,15 @@ fn try_run(
     let stats = sim.effect_stats(effect).unwrap_or_default();
     println!("preset     {name}");
     println!(
-        "particles  spawned {}  alive {}  despawned {} (expired {}, culled {}, invalid {}; refused at capacity {})",
+        "particles  spawned {}  alive {}  despawned {} (expired {}, culled {}, invalid {}); refused {} at capacity, {} over budget",
         stats.spawned,
         stats.alive,
         stats.despawned(),
         stats.expired,
         stats.culled,
         stats.invalid,
-        stats.refused
+        stats.refused,
+        stats.refused_budget
     );
     println!(
         "steps      {steps} of {dt} s ({:.3} s simulated)",

@@ -300,6 +300,18 @@ impl EffectSettings {
         })
     }
 
+    /// The summed drag coefficient (kg/s) of the velocity fields acting as wind.
+    #[must_use]
+    pub fn wind_drag(&self) -> f64 {
+        self.fields
+            .iter()
+            .map(|f| match f.acts {
+                crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
+                crate::fields::FieldCoupling::Kinematic { .. } => 0.0,
+            })
+            .sum()
+    }
+
     /// The rates of these settings' forces on a particle of mass `m` (kg) and drag factor `s`
     /// ([`CrossSection`](crate::CrossSection)).
     #[must_use]
@@ -316,14 +328,7 @@ impl EffectSettings {
                 _ => None,
             })
             .fold((0.0, 0.0), |(k, d), (pk, pd)| (k + pk, d + pd));
-        let wind: f64 = self
-            .fields
-            .iter()
-            .map(|f| match f.acts {
-                crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
-                crate::fields::FieldCoupling::Kinematic { .. } => 0.0,
-            })
-            .sum();
+        let wind = self.wind_drag();
         if !(m.is_finite() && m > 0.0) {
             return StiffnessRates::default();
         }

@@ -107,17 +107,9 @@ pub fn effect_stability(
 /// wind-field coupling, spring damping.
 fn settings_coefficients(settings: &crate::effect::EffectSettings) -> (f64, f64, f64) {
     let f = crate::forces::LinearForces::compile(&settings.forces);
-    let wind: f64 = settings
-        .fields
-        .iter()
-        .map(|field| match field.acts {
-            crate::fields::FieldCoupling::Wind { drag } => f64::from(drag),
-            crate::fields::FieldCoupling::Kinematic { .. } => 0.0,
-        })
-        .sum();
     (
         f64::from(f.stiffness),
-        f64::from(f.drag) + wind,
+        f64::from(f.drag) + settings.wind_drag(),
         f64::from(f.damping),
     )
 }
