@@ -1095,7 +1095,7 @@ fn reload_unstable_for_live_networks_is_refused_and_direct_set_settings_is_count
         sim.step();
     }
     let unstable = sim.effect_stats(id).unwrap().solver.unstable_steps;
-    assert!(unstable >= 1, "unstable steps must be counted: {unstable}");
+    assert_eq!(unstable, 5, "each of the 5 steps is unstable and counted");
     let verdict = sim.stability(id).unwrap();
     assert!(!verdict.is_stable(), "{verdict:?}");
 }
@@ -1205,7 +1205,7 @@ fn bad_attractors_are_left_out_and_listed() {
 // Item 10
 #[test]
 fn despawned_network_frees_its_nodes_and_effects_take_their_networks() {
-    let (mut sim, id) = sim_of(preset("rope.ron"));
+    let (mut sim, _) = sim_of(preset("rope.ron"));
     for _ in 0..3 {
         sim.step();
     }
@@ -1249,7 +1249,6 @@ fn despawned_network_frees_its_nodes_and_effects_take_their_networks() {
         .iter(sim.world())
         .count();
     assert_eq!(left, 0, "no network outlives its effect");
-    let _ = id;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1306,6 +1305,17 @@ fn thin_colliders_are_warned_about_with_the_numbers_and_the_fix() {
         advice.iter().all(|a| a.path != "colliders[0]"),
         "{advice:?}"
     );
+    // What the warning is about: under interference detection drops do get through.
+    let (mut sim, id) = sim_of(settings.clone());
+    let mut leaked = 0;
+    for _ in 0..120 {
+        sim.step();
+        leaked += particles_of(&mut sim, id)
+            .iter()
+            .filter(|(_, _, x, _)| x.x.abs() < 1.0 && x.z.abs() < 1.0 && x.y < 0.975 - 1e-4)
+            .count();
+    }
+    assert!(leaked > 0, "interference detection let no drop through");
     // Continuous detection: no warning, and no drop gets through the roof.
     let settings =
         mote::preset::parse_preset(&rain_on_a_thin_roof("Continuous"), "rain.ron").expect("valid");

@@ -34,8 +34,9 @@ pub fn spawn(
 
 /// Number of particle entities in the world.
 pub fn particle_count(sim: &mut Simulation) -> usize {
+    // A particle has an EffectId; other `Position` entities (an attractor's anchor) do not.
     sim.world_mut()
-        .query::<&ParticleId>()
+        .query_filtered::<&ParticleId, bevy_ecs::query::With<mote::EffectId>>()
         .iter(sim.world())
         .count()
 }

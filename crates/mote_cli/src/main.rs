@@ -329,13 +329,14 @@ fn try_run(
     let stats = sim.effect_stats(effect).unwrap_or_default();
     println!("preset     {name}");
     println!(
-        "particles  spawned {}  alive {}  despawned {} (expired {}, culled {}, invalid {}); refused {} at capacity, {} over budget",
+        "particles  spawned {}  alive {}  despawned {} (expired {}, culled {}, invalid {}, by the game {}); refused {} at capacity, {} over budget",
         stats.spawned,
         stats.alive,
         stats.despawned(),
         stats.expired,
         stats.culled,
         stats.invalid,
+        stats.removed_by_game,
         stats.refused,
         stats.refused_budget
     );

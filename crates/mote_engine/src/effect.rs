@@ -565,9 +565,17 @@ impl Stability {
 #[derive(Component, Clone, Debug)]
 pub struct Effect {
     settings: EffectSettings,
-    /// Bumped by every [`Effect::set_settings`]: the emit stage recompiles the effect's table
-    /// entry when it differs from the one compiled.
+    /// Unique to each value of the settings (every [`Effect::new`] and every replacement draws
+    /// a fresh one): the emit stage recompiles the effect's table entry when it differs from
+    /// the one compiled, so replacing the whole component is seen too.
     generation: u64,
+}
+
+/// Source of [`Effect`] generations.
+static GENERATIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+fn next_generation() -> u64 {
+    GENERATIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl Effect {
@@ -576,7 +584,7 @@ impl Effect {
         settings.validate()?;
         Ok(Self {
             settings,
-            generation: 0,
+            generation: next_generation(),
         })
     }
 
@@ -601,7 +609,7 @@ impl Effect {
     /// Replaces already validated settings.
     pub(crate) fn replace(&mut self, settings: EffectSettings) {
         self.settings = settings;
-        self.generation += 1;
+        self.generation = next_generation();
     }
 }
 
@@ -980,7 +988,7 @@ pub fn spawn_effect(
     settings.validate_within(&budget)?;
     let effect = Effect {
         settings,
-        generation: 0,
+        generation: next_generation(),
     };
     let id = world.get_resource_or_init::<EffectTable>().allocate_id();
     let entity = world.spawn(id).id();
@@ -1019,6 +1027,22 @@ pub fn reload_effect(
             message: format!("effect {} is not live", effect.0),
         }]));
     };
+    // Network nodes are never culled: the live ones must fit the new capacity.
+    let nodes = world
+        .query_filtered::<&EffectId, With<crate::forces::SpringNode>>()
+        .iter(world)
+        .filter(|e| **e == effect)
+        .count() as u64;
+    if nodes > u64::from(settings.capacity) {
+        return Err(ValidationErrors(vec![crate::validate::Issue {
+            path: "capacity".into(),
+            message: format!(
+                "capacity {} is below the effect's {nodes} live spring-network nodes, which are \
+                 never culled",
+                settings.capacity
+            ),
+        }]));
+    }
     let verdict = crate::step::effect_stability(world, effect, Some(&settings));
     if let Some(v) = verdict
         && !v.is_stable()

@@ -199,14 +199,15 @@ pub fn plan_step(world: &mut World) -> u32 {
                 .map_or(p.rates, |live| p.rates.max(*live));
             let substeps = p.substeps;
             let stable = slot.params.cached_stable_limit(rates);
-            let n = substeps.count(dt, stable);
+            // Fixed collision time stepping: at least one substep per collision step.
+            let n = substeps
+                .count(dt, stable)
+                .max(slot.params.collision.collision_steps(dt));
             if !stable.allows(dt / f64::from(n)) {
                 // Unstable at the substeps it runs (fixed ones too small, or not even the
                 // most automatic ones enough): the step runs, counted, never silent.
                 slot.stats.solver.unstable_steps += 1;
             }
-            // Fixed collision time stepping: at least one substep per collision step.
-            let n = n.max(slot.params.collision.collision_steps(dt));
             slot.stats.solver.substeps = n;
             plans[id.index()] = EffectPass {
                 substeps: n,

@@ -150,21 +150,24 @@ pub fn checked_shape(shape: &Shape) -> Result<Shape, String> {
             *p = super::plane::unit_plane(p.normal, p.offset)
                 .ok_or_else(|| format!("plane normal {} is not a direction", p.normal))?;
         }
-        Shape::Sphere(s) if !(s.radius > 0.0 && s.radius.is_finite()) => {
-            return Err(format!("sphere radius {} is not > 0", s.radius));
+        Shape::Sphere(s) if !(s.radius > 0.0 && s.radius <= bound) => {
+            return Err(format!("sphere radius {} is not in (0, 1e6] m", s.radius));
         }
         Shape::Sphere(_) => {}
         Shape::Box(b) => {
-            if !(b.half_extents.min_element() > 0.0 && b.half_extents.is_finite()) {
-                return Err(format!("box half extents {} are not > 0", b.half_extents));
+            if !(b.half_extents.min_element() > 0.0 && b.half_extents.max_element() <= bound) {
+                return Err(format!(
+                    "box half extents {} are not in (0, 1e6] m",
+                    b.half_extents
+                ));
             }
             if !b.rotation.is_finite() || b.rotation.length_squared() < 1e-12 {
                 return Err(format!("box rotation {} is not a rotation", b.rotation));
             }
             b.rotation = b.rotation.normalize();
         }
-        Shape::Capsule(c) if !(c.radius > 0.0 && c.radius.is_finite()) => {
-            return Err(format!("capsule radius {} is not > 0", c.radius));
+        Shape::Capsule(c) if !(c.radius > 0.0 && c.radius <= bound) => {
+            return Err(format!("capsule radius {} is not in (0, 1e6] m", c.radius));
         }
         Shape::Capsule(_) => {}
         Shape::Heightfield(h) => {
@@ -177,8 +180,8 @@ pub fn checked_shape(shape: &Shape) -> Result<Shape, String> {
                     h.heights.len()
                 ));
             }
-            if !(h.cell > 0.0 && h.cell.is_finite()) || h.heights.iter().any(|v| !v.is_finite()) {
-                return Err("heightfield cell must be > 0 and heights finite".into());
+            if !(h.cell > 0.0 && h.cell <= bound) || h.heights.iter().any(|v| !v.is_finite()) {
+                return Err("heightfield cell must lie in (0, 1e6] m and heights be finite".into());
             }
         }
     }

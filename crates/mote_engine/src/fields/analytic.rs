@@ -102,7 +102,7 @@ impl Falloff {
         match *self {
             Falloff::None => {}
             Falloff::Linear { radius } | Falloff::Smooth { radius } => {
-                v.positive("radius", radius.into());
+                v.size("radius", radius.into());
             }
             Falloff::InversePower { power, core } => {
                 v.non_negative("power", power.into());
@@ -219,7 +219,7 @@ impl Region {
         match *self {
             Region::Sphere { center, radius } => {
                 v.point("center", center);
-                v.positive("radius", radius.into());
+                v.size("radius", radius.into());
             }
             Region::Box { min, max } => {
                 if v.point("min", min) && v.point("max", max) && !min.cmple(max).all() {

@@ -336,7 +336,7 @@ impl RampShape {
         match *self {
             Self::Sphere { center, radius } => {
                 v.point("center", center);
-                v.positive("radius", radius.into());
+                v.size("radius", radius.into());
             }
             Self::Plane { normal, offset } => {
                 v.direction("normal", normal);

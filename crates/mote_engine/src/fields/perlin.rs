@@ -3,9 +3,12 @@
 //! The crate's Perlin converts each lattice coordinate to `isize` with `unwrap()`, so it
 //! panics on NaN, on infinities and beyond `|x| ~ 9.2e18`. Its lattice hash takes each corner
 //! modulo its 256-entry permutation table, so the noise repeats every 256 lattice units:
-//! [`LatticePerlin`] reduces every coordinate modulo 256 first (`%` on f64 is exact, so the
-//! result is bit for bit the crate's wherever the crate works) and answers NaN for a
-//! non-finite coordinate (the particle is then removed by the lifecycle stage, not repaired).
+//! [`LatticePerlin`] reduces every coordinate from `1e15` on modulo 256 (`%` on f64 is exact,
+//! so the result is bit for bit the crate's wherever the crate's own arithmetic is exact,
+//! `|x| < 2^52`; beyond that the crate loses the lattice position, and the reduced value is
+//! the periodic one) and answers NaN for a non-finite coordinate (the particle is then
+//! removed by the lifecycle stage, not repaired). Smaller coordinates pass untouched, so the
+//! common case costs one comparison, not a libm `fmod`.
 //! Every finite input is safe, whatever the frequency or octave.
 
 use glam::Vec3;
@@ -116,6 +119,11 @@ fn component_seed(seed: u32, component: u32) -> u32 {
 /// Period of the `noise` crate's Perlin lattice (its permutation table's size).
 const LATTICE_PERIOD: f64 = 256.0;
 
+/// Coordinates from this magnitude on are reduced to the lattice period: far below the
+/// crate's `isize` limit (9.2e18), and beyond any fractional part (the f64 spacing at 1e15 is
+/// 0.125).
+const WRAP_FROM: f64 = 1e15;
+
 /// The `noise` crate's [`Perlin`] with each coordinate reduced modulo the lattice period
 /// (exact, so the values are the crate's), safe for every finite input; NaN for a non-finite
 /// one. See the [module docs](self).
@@ -141,7 +149,15 @@ where
         if point.iter().any(|c| !c.is_finite()) {
             return f64::NAN;
         }
-        self.0.get(point.map(|c| c % LATTICE_PERIOD))
+        // Below WRAP_FROM the crate takes the coordinate as it is (and `%` is a libm call
+        // worth avoiding per sample); above it the reduction is exact all the same.
+        self.0.get(point.map(|c| {
+            if c.abs() < WRAP_FROM {
+                c
+            } else {
+                c % LATTICE_PERIOD
+            }
+        }))
     }
 }
 
@@ -227,6 +243,16 @@ mod tests {
             assert_eq!(raw.get(p).to_bits(), wrapped.get(p).to_bits(), "{p:?}");
             let q = [p[0], p[1], p[2], next()];
             assert_eq!(raw.get(q).to_bits(), wrapped.get(q).to_bits(), "{q:?}");
+        }
+        // Beyond WRAP_FROM (where the reduction applies) and below 2^52, where the crate's
+        // own `corner as f64` is still exact, the reduced coordinates give the crate's bits.
+        let (raw1, wrapped1) = (Perlin::new(11), LatticePerlin(Perlin::new(11)));
+        for p in [
+            [1.5e15, -2.25e15, 0.375],
+            [-4.0e15 + 0.5, 2.0e15 + 0.125, 1.0],
+            [3.0e15, 3.0e15 - 0.25, -1.0e15],
+        ] {
+            assert_eq!(raw1.get(p).to_bits(), wrapped1.get(p).to_bits(), "{p:?}");
         }
         // One plain octave repeats every 256 lattice units exactly (dyadic points, so the
         // shifted coordinates are exact too).

@@ -103,7 +103,7 @@ pub fn accumulate_mutual_gravity(
 /// Makes any entity with a [`Position`] a gravity well for the particles of `effect`: each
 /// particle feels `-GM m (x - x_a) / (|x - x_a|^2 + eps^2)^(3/2)` toward the entity's current
 /// position (a character, the mouse, another particle). If the entity is a particle itself
-/// (it has [`Force`] and [`Mass`]), it receives the opposite of every pull, so momentum is
+/// (it has an [`EffectId`] as well as its [`Position`]), it receives the opposite of every pull, so momentum is
 /// conserved; then `gm` should be `G M` of its mass. When the entity is despawned, the
 /// attraction stops.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]

@@ -285,6 +285,7 @@ impl StructureSettings {
                 v.positive("central_mass", o.central_mass.into());
                 v.in_range("count", o.count.into(), 1.0, 1_000_000.0);
                 v.positive("radius", o.radius.0.min(o.radius.1).into());
+                v.size("radius", o.radius.0.max(o.radius.1).into());
                 v.finite("radius", o.radius.1.into());
                 v.positive("mass", o.mass.into());
                 v.non_negative("g", o.g.into());

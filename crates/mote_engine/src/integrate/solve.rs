@@ -677,7 +677,7 @@ impl NetworkBuffers {
         net: &SpringNetwork,
         nodes: &NodeQuery,
         dt: f32,
-        condemned: &mut Vec<Entity>,
+        condemned: &mut bevy_ecs::entity::EntityHashSet,
     ) {
         let n = net.nodes().len();
         self.x.clear();
@@ -690,20 +690,17 @@ impl NetworkBuffers {
         self.last.clear();
         self.present.clear();
         for &node in net.nodes() {
-            let usable = match nodes.get(node) {
-                Ok((x, _, v, f, m, ..)) => {
-                    let ok = !condemned.contains(&node)
-                        && crate::bounds::coupled_state_is_usable(x.0, v.0, f.0, m.0, dt);
-                    if !ok && !condemned.contains(&node) {
-                        condemned.push(node);
-                    }
-                    ok
+            let found = nodes.get(node).ok().filter(|(x, _, v, f, m, ..)| {
+                if condemned.contains(&node) {
+                    return false;
                 }
-                Err(_) => false,
-            };
-            if let Ok((x, x0, v, f, m, cs, sc, last)) = nodes.get(node)
-                && usable
-            {
+                let ok = crate::bounds::coupled_state_is_usable(x.0, v.0, f.0, m.0, dt);
+                if !ok {
+                    condemned.insert(node);
+                }
+                ok
+            });
+            if let Some((x, x0, v, f, m, cs, sc, last)) = found {
                 self.x.push(x.0);
                 self.x0.push(x0.0);
                 self.v.push(v.0);

@@ -32,7 +32,7 @@ use crate::emit::ParticleIdAllocator;
 pub enum Removal {
     /// Its age reached its lifetime (or a collider killed it).
     Expired,
-    /// Its state was not usable ([`crate::bounds::state_is_usable`]) or its lifetime not > 0.
+    /// Its state was not usable ([`crate::bounds::state_is_finite`]) or its lifetime not > 0.
     Invalid,
     /// Its effect was over capacity.
     Culled,
@@ -42,13 +42,13 @@ pub enum Removal {
 
 /// The reason of the removal being applied now; `None` while no Mote removal runs.
 #[derive(Resource, Clone, Copy, Debug, Default)]
-pub(crate) struct RemovalInProgress(Option<Removal>);
+pub(crate) struct RemovalInProgress(Option<(Entity, Removal)>);
 
 /// Queues the despawn of a particle by Mote, counted under `reason` when it is applied (once,
 /// even when the entity is despawned twice in a step).
 pub fn remove_particle(commands: &mut Commands, entity: Entity, reason: Removal) {
     commands.queue(move |world: &mut World| {
-        world.get_resource_or_init::<RemovalInProgress>().0 = Some(reason);
+        world.get_resource_or_init::<RemovalInProgress>().0 = Some((entity, reason));
         if let Ok(e) = world.get_entity_mut(entity) {
             e.despawn();
         }
@@ -116,7 +116,12 @@ pub(crate) fn particle_id_removed(mut world: DeferredWorld, ctx: HookContext) {
     {
         return;
     }
-    let reason = world.get_resource::<RemovalInProgress>().and_then(|r| r.0);
+    // Keyed by entity: another despawn applied inside this one (an observer's) is not Mote's.
+    let reason = world
+        .get_resource::<RemovalInProgress>()
+        .and_then(|r| r.0)
+        .filter(|(e, _)| *e == entity)
+        .map(|(_, r)| r);
     if reason == Some(Removal::Orphan) {
         if let Some(mut orphans) = world.get_resource_mut::<OrphanCount>() {
             orphans.0 += 1;
@@ -134,6 +139,7 @@ pub(crate) fn particle_id_removed(mut world: DeferredWorld, ctx: HookContext) {
         Some(Removal::Expired) => stats.expired += 1,
         Some(Removal::Invalid) => stats.invalid += 1,
         Some(Removal::Culled) => stats.culled += 1,
+        // Counted in `OrphanCount` above.
         Some(Removal::Orphan) => {}
         None => {
             stats.removed_by_game += 1;

@@ -41,7 +41,7 @@ pub fn state_is_valid(x: &Position, v: &Velocity, f: &Force, m: &Mass) -> bool {
 /// poison their network's solve, [`crate::bounds::coupled_state_is_usable`]): the lifecycle
 /// stage removes them, counted as invalid.
 #[derive(Resource, Clone, Debug, Default)]
-pub struct Condemned(pub Vec<Entity>);
+pub struct Condemned(pub bevy_ecs::entity::EntityHashSet);
 
 /// Why a particle leaves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,6 +109,8 @@ type LifeQuery<'w, 's> = Query<
         &'static Force,
         &'static Mass,
     ),
+    // A `Position` entity whose `ParticleId` was removed has left the census.
+    With<ParticleId>,
 >;
 
 /// The particles capacity culls choose from, and whether each is a spring-network node.
@@ -174,10 +176,12 @@ pub fn lifecycle(
         doomed.append(&mut s.doomed);
     }
     // Particles a stage condemned ([`Condemned`]) go as invalid, unless already doomed.
-    for entity in condemned.0.drain(..) {
-        if doomed.iter().any(|d| d.0 == entity) {
-            continue;
+    if !condemned.0.is_empty() {
+        for d in &doomed {
+            condemned.0.remove(&d.0);
         }
+    }
+    for entity in condemned.0.drain() {
         if let Ok((_, _, &effect, _)) = ids.get(entity) {
             if let Some(n) = alive.get_mut(effect.index()) {
                 *n = n.saturating_sub(1);
