@@ -151,14 +151,18 @@ where
         }
         // Below WRAP_FROM the crate takes the coordinate as it is (and `%` is a libm call
         // worth avoiding per sample); above it the reduction is exact all the same.
-        self.0.get(point.map(|c| {
-            if c.abs() < WRAP_FROM {
-                c
-            } else {
-                c % LATTICE_PERIOD
-            }
-        }))
+        self.0
+            .get(point.map(|c| if c.abs() < WRAP_FROM { c } else { reduce(c) }))
     }
+}
+
+/// `c` modulo the lattice period. Out of line and cold: left inline, the compiler evaluates
+/// the libm `fmod` on every sample and selects the result (it measured as 11% of the
+/// fountain's instructions).
+#[cold]
+#[inline(never)]
+fn reduce(c: f64) -> f64 {
+    c % LATTICE_PERIOD
 }
 
 /// Built generators of a [`PerlinSettings`].
@@ -167,25 +171,39 @@ pub struct PerlinVector {
     amplitude: f64,
     frequency: f64,
     evolution: f64,
-    components: [Fbm<LatticePerlin>; 3],
+    /// The crate's fBm, for samples whose every coordinate, at every octave, stays below
+    /// [`WRAP_FROM`] (all of them in practice): no per-octave checks.
+    components: [Fbm<Perlin>; 3],
+    /// The same fBm on [`LatticePerlin`], for the rest (huge or non-finite coordinates).
+    wrapped: [Fbm<LatticePerlin>; 3],
+    /// World coordinates (m) below which [`Self::components`] is safe: `WRAP_FROM` over the
+    /// highest octave's frequency.
+    safe: f64,
 }
 
 impl PerlinVector {
     /// Builds the three generators.
     #[must_use]
     pub fn new(s: &PerlinSettings) -> Self {
-        let make = |component: u32| {
-            Fbm::<LatticePerlin>::new(component_seed(s.seed, component))
+        fn make<T: Default + Seedable>(s: &PerlinSettings, component: u32) -> Fbm<T> {
+            Fbm::<T>::new(component_seed(s.seed, component))
                 .set_octaves(s.octaves as usize)
                 .set_frequency(s.frequency.into())
                 .set_lacunarity(s.lacunarity.into())
                 .set_persistence(s.gain.into())
-        };
+        }
+        let top = f64::from(s.frequency)
+            * f64::from(s.lacunarity)
+                .max(1.0)
+                .powi(s.octaves.saturating_sub(1) as i32);
         Self {
             amplitude: s.amplitude.into(),
             frequency: s.frequency.into(),
             evolution: s.evolution.into(),
-            components: [make(0), make(1), make(2)],
+            components: [make(s, 0), make(s, 1), make(s, 2)],
+            wrapped: [make(s, 0), make(s, 1), make(s, 2)],
+            // Half of it: the component offsets add to the coordinates.
+            safe: 0.5 * WRAP_FROM / top,
         }
     }
 
@@ -204,14 +222,18 @@ impl PerlinVector {
         let a = self.amplitude;
         // The fBm scales every coordinate by the frequency: w in world units is w / f.
         let w = self.evolution * t / self.frequency;
+        // One test per sample picks the generators (NaN fails it, so goes to the wrapped ones).
+        let plain = p[0].abs().max(p[1].abs()).max(p[2].abs()).max(w.abs()) < self.safe
+            && p.iter().all(|c| c.is_finite());
         let sample = |k: usize| {
             // The offset is in lattice units of the first octave.
             let o = COMPONENT_OFFSETS[k].map(|c| c / self.frequency);
             let q = [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
-            let n = if self.evolution > 0.0 {
-                self.components[k].get([q[0], q[1], q[2], w])
-            } else {
-                self.components[k].get(q)
+            let n = match (plain, self.evolution > 0.0) {
+                (true, true) => self.components[k].get([q[0], q[1], q[2], w]),
+                (true, false) => self.components[k].get(q),
+                (false, true) => self.wrapped[k].get([q[0], q[1], q[2], w]),
+                (false, false) => self.wrapped[k].get(q),
             };
             (a * n) as f32
         };
