@@ -44,16 +44,28 @@ pub enum Removal {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub(crate) struct RemovalInProgress(Option<(Entity, Removal)>);
 
-/// Queues the despawn of a particle by Mote, counted under `reason` when it is applied (once,
-/// even when the entity is despawned twice in a step).
-pub fn remove_particle(commands: &mut Commands, entity: Entity, reason: Removal) {
+/// Queues the despawn of particles by Mote, each counted under its reason when the removal is
+/// applied (once, even when an entity is despawned twice in a step). One command for the
+/// whole list.
+pub fn remove_particles(commands: &mut Commands, removals: Vec<(Entity, Removal)>) {
+    if removals.is_empty() {
+        return;
+    }
     commands.queue(move |world: &mut World| {
-        world.get_resource_or_init::<RemovalInProgress>().0 = Some((entity, reason));
-        if let Ok(e) = world.get_entity_mut(entity) {
-            e.despawn();
+        world.init_resource::<RemovalInProgress>();
+        for (entity, reason) in removals {
+            world.resource_mut::<RemovalInProgress>().0 = Some((entity, reason));
+            if let Ok(e) = world.get_entity_mut(entity) {
+                e.despawn();
+            }
         }
         world.resource_mut::<RemovalInProgress>().0 = None;
     });
+}
+
+/// [`remove_particles`] for one particle.
+pub fn remove_particle(commands: &mut Commands, entity: Entity, reason: Removal) {
+    remove_particles(commands, vec![(entity, reason)]);
 }
 
 /// `on_add` hook of [`ParticleId`]: admits the entity if it is a particle.

@@ -16,7 +16,7 @@
 
 pub mod census;
 
-pub use census::{Removal, remove_particle};
+pub use census::{Removal, remove_particle, remove_particles};
 
 use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
@@ -199,25 +199,29 @@ pub fn lifecycle(
             over[i] = *n > slot.params.capacity;
         }
     }
-    for &(entity, effect, fate) in &doomed {
-        let reason = match (fate, table.is_live(effect)) {
-            (Fate::Orphan, _) | (_, false) => Removal::Orphan,
-            (Fate::Invalid, true) => Removal::Invalid,
-            (Fate::Expired, true) => Removal::Expired,
-        };
-        // Counted by the census when the removal is applied.
-        remove_particle(&mut commands, entity, reason);
-    }
+    let mut removals: Vec<(Entity, Removal)> = doomed
+        .iter()
+        .map(|&(entity, effect, fate)| {
+            let reason = match (fate, table.is_live(effect)) {
+                (Fate::Orphan, _) | (_, false) => Removal::Orphan,
+                (Fate::Invalid, true) => Removal::Invalid,
+                (Fate::Expired, true) => Removal::Expired,
+            };
+            (entity, reason)
+        })
+        .collect();
     if over.iter().any(|&o| o) {
-        cull_to_capacity(&mut commands, &ids, &mut table, &over, &doomed);
+        cull_to_capacity(&mut removals, &ids, &mut table, &over, &doomed);
     }
+    // Counted by the census when the removals are applied.
+    remove_particles(&mut commands, removals);
 }
 
 /// Despawns the oldest surviving particles of each over-capacity effect. Nodes of spring
 /// networks are never culled (a structure would lose its pins and shape): they count against
 /// the capacity, and the oldest free particles go first.
 fn cull_to_capacity(
-    commands: &mut Commands,
+    removals: &mut Vec<(Entity, Removal)>,
     ids: &CullQuery,
     table: &mut EffectTable,
     over: &[bool],
@@ -244,7 +248,7 @@ fn cull_to_capacity(
         if kept[effect.index()] < slot.params.capacity {
             kept[effect.index()] += 1;
         } else {
-            remove_particle(commands, entity, Removal::Culled);
+            removals.push((entity, Removal::Culled));
             slot.stats.alive -= 1;
         }
     }
