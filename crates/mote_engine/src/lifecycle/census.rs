@@ -13,7 +13,7 @@
 //!   structure nodes and the game's own spawns alike. An [`EffectId`] added later to an entity
 //!   that already has a [`Position`] makes it a particle then.
 //! - **Departures** ([`ParticleId`]'s `on_remove` hook): Mote's own removals (the lifecycle
-//!   stage's expiry, invalid state, capacity culls, orphans) go through [`remove_particle`],
+//!   stage's expiry, invalid state, capacity culls, orphans) go through [`remove_particles`],
 //!   which names the reason; any other removal (the game despawned the particle, or removed
 //!   its `ParticleId`) counts in [`EffectStats::removed_by_game`](crate::EffectStats::removed_by_game)
 //!   and lowers `alive` at once.
@@ -61,11 +61,6 @@ pub fn remove_particles(commands: &mut Commands, removals: Vec<(Entity, Removal)
         }
         world.resource_mut::<RemovalInProgress>().0 = None;
     });
-}
-
-/// [`remove_particles`] for one particle.
-pub fn remove_particle(commands: &mut Commands, entity: Entity, reason: Removal) {
-    remove_particles(commands, vec![(entity, reason)]);
 }
 
 /// `on_add` hook of [`ParticleId`]: admits the entity if it is a particle.

@@ -16,7 +16,7 @@
 
 pub mod census;
 
-pub use census::{Removal, remove_particle, remove_particles};
+pub use census::{Removal, remove_particles};
 
 use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
