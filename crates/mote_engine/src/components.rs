@@ -14,7 +14,10 @@ use serde::{Deserialize, Serialize};
 /// `(Position(x), Velocity(v), Mass(m), EffectId(e))` gives a whole particle: defaults for
 /// what is left out ([`PreviousPosition`] at `x`, no [`Force`], [`Age`] 0, infinite
 /// [`Lifetime`], [`CrossSection`] 1) and a fresh [`ParticleId`]; it is counted as spawned
-/// ([`crate::lifecycle::census`]). Entities with a `Position` but no `EffectId` (an attractor's
+/// ([`crate::lifecycle::census`]). The integrate stage's solve state
+/// ([`SolveScratch`](crate::integrate::SolveScratch), [`LastStep`](crate::integrate::LastStep))
+/// is added only to particles whose effect needs it (implicit, predictor, staggered or
+/// compensated methods, substeps): see [`crate::integrate::needs_solve_state`]. Entities with a `Position` but no `EffectId` (an attractor's
 /// anchor, a pin's target) carry the same components but are no particle of any effect.
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[require(
@@ -25,9 +28,7 @@ use serde::{Deserialize, Serialize};
     Force,
     Age,
     Lifetime,
-    ParticleId = ParticleId::UNASSIGNED,
-    crate::integrate::SolveScratch,
-    crate::integrate::LastStep
+    ParticleId = ParticleId::UNASSIGNED
 )]
 pub struct Position(pub Vec3);
 
@@ -160,10 +161,6 @@ pub struct ParticleBundle {
     pub age: Age,
     /// Lifetime (s).
     pub lifetime: Lifetime,
-    /// The integrate stage's per-step solve state.
-    pub scratch: crate::integrate::SolveScratch,
-    /// Previous step length, for the staggered integrators.
-    pub last_step: crate::integrate::LastStep,
 }
 
 impl ParticleBundle {
@@ -188,8 +185,6 @@ impl ParticleBundle {
             force: Force::default(),
             age: Age(0.0),
             lifetime: Lifetime(lifetime),
-            scratch: crate::integrate::SolveScratch::default(),
-            last_step: crate::integrate::LastStep::default(),
         }
     }
 

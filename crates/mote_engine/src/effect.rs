@@ -737,6 +737,9 @@ pub struct EffectParams {
     pub colliders: ColliderSet,
     /// Detection mode, impact cap, collision time step, events.
     pub collision: CollisionSettings,
+    /// Whether the effect's particles carry the integrate stage's solve state
+    /// ([`crate::integrate::needs_solve_state`]).
+    pub solve_state: bool,
 }
 
 impl EffectParams {
@@ -789,6 +792,12 @@ impl EffectParams {
             fields: CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders),
             colliders: compile_colliders(&settings.colliders),
             collision: settings.collision,
+            solve_state: crate::integrate::needs_solve_state(
+                settings.integrator,
+                settings.compensated,
+                settings.substeps,
+                settings.collision.dt_collision.is_some(),
+            ),
         }
     }
 }

@@ -5,10 +5,21 @@
 //! walk their query table by table as contiguous component slices ([`for_each_table`]), cut
 //! into one piece per thread of bevy's `ComputeTaskPool` when [`Parallelism::parallel`] is set
 //! ([`par_for_slices`]); each piece is a plain loop over arrays, like a struct-of-arrays
-//! kernel. Writing through a slice marks
-//! every entry of it changed (bevy's change detection stays correct). Every per-particle update
+//! kernel. Every per-particle update
 //! reads and writes only its own particle, so results do not depend on the number of threads
 //! (checked by the determinism test).
+//!
+//! # Change detection
+//!
+//! Mote's own stages rewrite the state of every particle every step, so a change tick set by
+//! them would say nothing (`Changed<Position>` would match every particle on every step) and
+//! costs a 4-byte store per component per particle per pass. The built-in per-particle
+//! systems therefore write through `ContiguousMut::bypass_change_detection`: for the particle
+//! components ([`Position`](crate::Position), [`PreviousPosition`](crate::PreviousPosition),
+//! [`Velocity`](crate::Velocity), [`Force`](crate::Force), [`Age`](crate::Age)) `Changed<T>`
+//! means *changed by something other than Mote's stages*: the game, a user system, a hot
+//! reload's conversion. `Added<T>` is unaffected. A renderer that wants every moved particle
+//! reads them all (they all move).
 
 use bevy_ecs::prelude::*;
 use bevy_tasks::{ComputeTaskPool, TaskPoolBuilder};
@@ -136,3 +147,24 @@ macro_rules! __for_each_table {
     };
 }
 pub use __for_each_table as for_each_table;
+
+/// Calls `f(effect, range)` for each maximal run of equal [`EffectId`](crate::EffectId)s in
+/// `effects`, in order. Within a table, the particles of one effect are mostly contiguous
+/// (they are spawned together, and a despawn moves only the table's last row into the hole),
+/// so a stage looks its effect's data up once per run and runs a kernel specialised for that
+/// effect over the run's slices, instead of a lookup and a `match` per particle.
+#[inline]
+pub fn for_each_run(
+    effects: &[crate::EffectId],
+    mut f: impl FnMut(crate::EffectId, std::ops::Range<usize>),
+) {
+    let mut start = 0;
+    while let Some(&first) = effects.get(start) {
+        let len = effects[start..]
+            .iter()
+            .position(|e| *e != first)
+            .unwrap_or(effects.len() - start);
+        f(first, start..start + len);
+        start += len;
+    }
+}

@@ -152,6 +152,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             forces::despawn_orphan_networks,
             fields::refresh_baked_fields,
             integrate::convert_staggered_velocities,
+            integrate::admit_solve_state,
             forces::structures::spawn_structures,
             forces::structures::move_pins,
             collide::move_colliders,
@@ -187,6 +188,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     // at new iterates (another pass; see `crate::step`).
     schedule.add_systems(
         (
+            integrate::integrate_plain_particles,
             integrate::integrate_particles,
             integrate::integrate_spring_networks,
             integrate::finish_integrate_pass,

@@ -398,7 +398,13 @@ pub fn collide_particles(
     }
     let found_ref = &*found;
     for_each_table!(q, |(entities, mut xs, x0s, mut vs, effects)| {
-        let data = (entities, &mut *xs, x0s, &mut *vs, effects);
+        let data = (
+            entities,
+            xs.bypass_change_detection(),
+            x0s,
+            vs.bypass_change_detection(),
+            effects,
+        );
         par_for_slices(par.parallel, data, |(entities, xs, x0s, vs, effects)| {
             let mut lookup = table.lookup();
             let mut scratch = Vec::new();

@@ -355,7 +355,10 @@ pub fn emit_particles(
     let mut pending: Vec<u64> = Vec::new();
     let mut order: Vec<_> = emitters.iter_mut().collect();
     order.sort_unstable_by_key(|(e, _)| (e.effect, e.index));
+    // Particles of effects whose method needs the integrate stage's solve state are spawned
+    // with it (no archetype move at admission).
     let mut batch = Vec::new();
+    let mut solving = Vec::new();
     for (emitter, mut state) in order {
         let Some(slot) = table.slot_mut(emitter.effect) else {
             continue;
@@ -393,17 +396,28 @@ pub fn emit_particles(
         state.refused = state.refused.saturating_add(due - n);
         slot.stats.refused = slot.stats.refused.saturating_add(due - fits);
         slot.stats.refused_budget = slot.stats.refused_budget.saturating_add(fits - n);
+        let solve_state = slot.params.solve_state;
         for _ in 0..n {
             let (x, v, m, life, s) = emitter.settings.sample_particle(&mut state.rng);
-            batch.push(
-                ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)
-                    .with_cross_section(s),
-            );
+            let particle = ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)
+                .with_cross_section(s);
+            if solve_state {
+                solving.push((
+                    particle,
+                    crate::integrate::SolveScratch::default(),
+                    crate::integrate::LastStep::default(),
+                ));
+            } else {
+                batch.push(particle);
+            }
         }
         state.emitted += n;
         pending[emitter.effect.index()] += n;
     }
     if !batch.is_empty() {
         commands.spawn_batch(batch);
+    }
+    if !solving.is_empty() {
+        commands.spawn_batch(solving);
     }
 }

@@ -612,7 +612,13 @@ pub fn apply_velocity_fields(
         sections,
         effects,
     )| {
-        let data = (&mut *forces, positions, &mut *velocities, sections, effects);
+        let data = (
+            forces.bypass_change_detection(),
+            positions,
+            velocities.bypass_change_detection(),
+            sections,
+            effects,
+        );
         par_for_slices(
             par.parallel,
             data,

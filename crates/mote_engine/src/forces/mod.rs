@@ -50,7 +50,7 @@ use serde::{Deserialize, Serialize};
 use crate::components::{CrossSection, EffectId, Force, Mass, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::integrate::IntegrationPasses;
-use crate::parallel::{Parallelism, for_each_table, par_for_slices};
+use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
 /// One force of an effect, as written in presets.
@@ -193,6 +193,30 @@ impl LinearForces {
             - self.stiffness * x
     }
 
+    /// Adds [`LinearForces::eval`] of each particle of a run into its force: the kernel of
+    /// the accumulate stage, specialised once per run (without springs to fixed points, the
+    /// common case, it reads neither position nor the spring terms).
+    #[inline]
+    pub fn accumulate(
+        &self,
+        f: &mut [Force],
+        x: &[Position],
+        v: &[Velocity],
+        m: &[Mass],
+        s: &[CrossSection],
+    ) {
+        let (g, d, dw) = (self.gravity, self.drag, self.drag_wind);
+        if self.stiffness == 0.0 && self.damping == 0.0 && self.stiffness_anchor == Vec3::ZERO {
+            for (((f, v), m), s) in f.iter_mut().zip(v).zip(m).zip(s) {
+                f.0 += gravity_force(g, m.0) + s.0 * (dw - d * v.0);
+            }
+        } else {
+            for ((((f, x), v), m), s) in f.iter_mut().zip(x).zip(v).zip(m).zip(s) {
+                f.0 += self.eval(x.0, v.0, m.0, s.0);
+            }
+        }
+    }
+
     /// `s D + C` (kg/s): the velocity coefficient for drag factor `s`.
     #[must_use]
     #[inline]
@@ -235,7 +259,7 @@ pub fn clear_forces(
     for_each_table!(q, |(mut forces, effects)| {
         par_for_slices(
             par.parallel,
-            (&mut *forces, effects),
+            (forces.bypass_change_detection(), effects),
             |(forces, effects)| {
                 if all {
                     forces.fill(Force(Vec3::ZERO));
@@ -277,7 +301,7 @@ pub fn accumulate_linear_forces(
         effects,
     )| {
         let data = (
-            &mut *forces,
+            forces.bypass_change_detection(),
             positions,
             velocities,
             masses,
@@ -288,25 +312,31 @@ pub fn accumulate_linear_forces(
             par.parallel,
             data,
             |(forces, positions, velocities, masses, sections, effects)| {
-                let mut lookup = table.lookup();
-                let items = forces.iter_mut().zip(positions).zip(velocities);
-                let rest = masses.iter().zip(sections).zip(effects);
-                for (((f, x), v), ((m, s), e)) in items.zip(rest) {
-                    if let Some(p) = lookup.params(*e)
-                        && passes.wants_forces(e.index())
-                    {
-                        f.0 += p.forces.eval(x.0, v.0, m.0, s.0);
-                        for well in &p.point_gravity {
+                for_each_run(effects, |e, run| {
+                    let Some(p) = table.params(e).filter(|_| passes.wants_forces(e.index())) else {
+                        return;
+                    };
+                    let (f, x) = (&mut forces[run.clone()], &positions[run.clone()]);
+                    let (v, m, s) = (
+                        &velocities[run.clone()],
+                        &masses[run.clone()],
+                        &sections[run],
+                    );
+                    p.forces.accumulate(f, x, v, m, s);
+                    for well in &p.point_gravity {
+                        for ((f, x), m) in f.iter_mut().zip(x).zip(m) {
                             f.0 += well.force(x.0, m.0);
                         }
-                        for form in &p.repulsion {
-                            for plane in p.colliders.planes() {
-                                let n = plane.normal;
+                    }
+                    for form in &p.repulsion {
+                        for plane in p.colliders.planes() {
+                            let n = plane.normal;
+                            for ((f, x), v) in f.iter_mut().zip(x).zip(v) {
                                 f.0 += form.force(plane.signed_distance(x.0), v.0.dot(n), n);
                             }
                         }
                     }
-                }
+                });
             },
         );
     });

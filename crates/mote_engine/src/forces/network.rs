@@ -321,6 +321,7 @@ impl SpringNetwork {
 /// Marks a particle as node `index` of the network on entity `network`. The integrate stage
 /// moves such particles with their network (coupled solves), not one by one.
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+#[require(crate::integrate::SolveScratch, crate::integrate::LastStep)]
 pub struct SpringNode {
     /// The entity holding the [`SpringNetwork`].
     pub network: Entity,

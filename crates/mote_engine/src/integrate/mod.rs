@@ -64,8 +64,9 @@ pub use limits::{Limit, StepLimits, StiffnessRates};
 pub use passes::{EffectPass, IntegrationPasses, PassStatus};
 pub use scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 pub use solve::{
-    CgReport, NetworkSolve, PassTallies, conjugate_gradient, convert_staggered_velocities,
-    finish_integrate_pass, integrate_particles, integrate_spring_networks, restore_step_start,
+    CgReport, NetworkSolve, PassTallies, admit_solve_state, conjugate_gradient,
+    convert_staggered_velocities, finish_integrate_pass, integrate_particles,
+    integrate_plain_particles, integrate_spring_networks, restore_step_start,
 };
 pub use staggered::{kick_length, staggered_symplectic_euler, synchronized_velocity};
 
@@ -334,6 +335,31 @@ impl Substeps {
             },
         }
     }
+}
+
+/// Whether the particles of an effect need the per-particle solve state ([`SolveScratch`] and
+/// [`LastStep`]): every method but plain forward and symplectic Euler (they need the start
+/// state of a solve, an iterate, a previous step length or compensated carries), and any
+/// effect that can run substeps (each substep moves [`PreviousPosition`], so the step's start
+/// is kept in [`SolveScratch::x_step`]).
+///
+/// The other particles (the usual fountain, smoke or spark effect) do without it: 80 bytes
+/// less per particle, and the integrate stage moves them by a kernel over their columns alone
+/// ([`integrate_plain_particles`]). The census gives a particle its solve state when it
+/// joins an effect that needs it; after a hot reload to such a method, the emit stage gives it
+/// to the effect's particles ([`admit_solve_state`]).
+#[must_use]
+pub fn needs_solve_state(
+    integrator: Integrator,
+    compensated: bool,
+    substeps: Substeps,
+    collision_steps: bool,
+) -> bool {
+    let plain = matches!(
+        Scheme::of(integrator),
+        Scheme::Explicit(ExplicitMethod::ForwardEuler | ExplicitMethod::SymplecticEuler)
+    );
+    !plain || compensated || substeps != Substeps::Fixed(1) || collision_steps
 }
 
 /// Per-particle state of the integrate stage's solves: the start velocity and acceleration of

@@ -14,11 +14,11 @@ use super::{
     symplectic_euler,
 };
 use crate::components::{
-    CrossSection, EffectId, Force, Mass, Position, PreviousPosition, Velocity,
+    CrossSection, EffectId, Force, Mass, ParticleId, Position, PreviousPosition, Velocity,
 };
 use crate::effect::{EffectParams, EffectTable};
 use crate::forces::{SpringNetwork, SpringNode};
-use crate::parallel::{Parallelism, for_each_table, par_for_slices};
+use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 
 /// What one pass found for one effect.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -347,11 +347,14 @@ pub fn integrate_particles(
         effects,
     )| {
         let data = (
-            &mut *xs,
-            &mut *x0s,
-            &mut *vs,
+            xs.bypass_change_detection(),
+            x0s.bypass_change_detection(),
+            vs.bypass_change_detection(),
             (fs, ms, css),
-            (&mut *scs, &mut *lasts),
+            (
+                scs.bypass_change_detection(),
+                lasts.bypass_change_detection(),
+            ),
             effects,
         );
         par_for_slices(
@@ -400,6 +403,108 @@ pub fn integrate_particles(
         );
     });
     tallies.0 = total.into_inner().expect("tally lock");
+}
+
+/// Integrate stage, built-in part for the particles without solve state
+/// ([`super::needs_solve_state`]): plain forward or symplectic Euler, one pass. Each run of
+/// one effect's particles is moved by that method's kernel over the columns:
+/// `x0 = x`, then symplectic Euler `v += dt F/m`, `x += dt v` (forward Euler: `x += dt v`
+/// with the old `v`, then `v += dt F/m`). Reads force and mass; writes position, previous
+/// position and velocity.
+///
+/// A particle without solve state whose effect needs it (spawned inside a step by a user
+/// system, after the emit stage gave the effect's particles theirs) is left in place for that
+/// step and gets its state at the next emit stage ([`admit_solve_state`]).
+#[allow(clippy::type_complexity)]
+pub fn integrate_plain_particles(
+    mut q: Query<
+        (
+            &mut Position,
+            &mut PreviousPosition,
+            &mut Velocity,
+            &Force,
+            &Mass,
+            &EffectId,
+        ),
+        (Without<SpringNode>, Without<SolveScratch>),
+    >,
+    table: Res<EffectTable>,
+    passes: Res<IntegrationPasses>,
+    par: Res<Parallelism>,
+) {
+    let (table, passes) = (&*table, &*passes);
+    for_each_table!(q, |(mut xs, mut x0s, mut vs, fs, ms, effects)| {
+        let data = (
+            xs.bypass_change_detection(),
+            x0s.bypass_change_detection(),
+            vs.bypass_change_detection(),
+            (fs, ms),
+            effects,
+        );
+        par_for_slices(par.parallel, data, |(xs, x0s, vs, (fs, ms), effects)| {
+            for_each_run(effects, |e, run| {
+                let (Some(p), Some(ep)) = (table.params(e), passes.effect(e.index())) else {
+                    return;
+                };
+                if ep.status != PassStatus::Start || p.solve_state {
+                    return;
+                }
+                let dt = ep.dt;
+                let x = &mut xs[run.clone()];
+                let (x0, v) = (&mut x0s[run.clone()], &mut vs[run.clone()]);
+                let (f, m) = (&fs[run.clone()], &ms[run]);
+                match p.scheme {
+                    Scheme::Explicit(ExplicitMethod::SymplecticEuler) => {
+                        for ((((x, x0), v), f), m) in x.iter_mut().zip(x0).zip(v).zip(f).zip(m) {
+                            x0.0 = x.0;
+                            (x.0, v.0) = symplectic_euler(x.0, v.0, f.0 / m.0, dt);
+                        }
+                    }
+                    Scheme::Explicit(ExplicitMethod::ForwardEuler) => {
+                        for ((((x, x0), v), f), m) in x.iter_mut().zip(x0).zip(v).zip(f).zip(m) {
+                            x0.0 = x.0;
+                            (x.0, v.0) = forward_euler(x.0, v.0, f.0 / m.0, dt);
+                        }
+                    }
+                    // `solve_state` is set for every other method.
+                    _ => {}
+                }
+            });
+        });
+    });
+}
+
+/// Emit stage, after the effect table is synced: gives the solve state ([`SolveScratch`],
+/// [`LastStep`]) to the particles of effects that need it and lack it (an effect hot-reloaded
+/// to an implicit, staggered or compensated method, or to substeps; a particle whose state a
+/// game removed). The census gives it to particles as they join
+/// ([`crate::lifecycle::census`]); this pass catches the rest. It walks only particles
+/// without the state, and only when some effect needs it.
+#[allow(clippy::type_complexity)]
+pub fn admit_solve_state(
+    mut commands: Commands,
+    mut q: Query<(Entity, &EffectId), (With<ParticleId>, Without<SolveScratch>)>,
+    table: Res<EffectTable>,
+) {
+    if !table.iter().any(|(_, slot)| slot.params.solve_state) {
+        return;
+    }
+    let mut lacking = Vec::new();
+    for_each_table!(q, |(entities, effects)| {
+        for_each_run(effects, |e, run| {
+            if table.params(e).is_some_and(|p| p.solve_state) {
+                lacking.extend_from_slice(&entities[run]);
+            }
+        });
+    });
+    if !lacking.is_empty() {
+        commands.insert_batch(
+            lacking
+                .into_iter()
+                .map(|e| (e, (SolveScratch::default(), LastStep::default())))
+                .collect::<Vec<_>>(),
+        );
+    }
 }
 
 /// Progress of a spring network's solve in the current substep.

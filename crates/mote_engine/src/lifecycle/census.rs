@@ -26,6 +26,7 @@ use super::OrphanCount;
 use crate::components::{EffectId, ParticleId, Position, PreviousPosition};
 use crate::effect::EffectTable;
 use crate::emit::ParticleIdAllocator;
+use crate::integrate::{LastStep, SolveScratch};
 
 /// Why Mote removes a particle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -103,11 +104,21 @@ fn admit(world: &mut DeferredWorld, entity: Entity) {
             previous.0 = x;
         }
     }
+    let mut needs_state = false;
     if let Some(mut table) = world.get_resource_mut::<EffectTable>()
         && let Some(slot) = table.slot_mut(effect)
     {
         slot.stats.spawned += 1;
         slot.stats.alive = slot.stats.alive.saturating_add(1);
+        needs_state = slot.params.solve_state;
+    }
+    // The integrate stage's solve state, for effects whose method needs it
+    // ([`crate::integrate::needs_solve_state`]); applied right after the spawn.
+    if needs_state && !world.entity(entity).contains::<SolveScratch>() {
+        world
+            .commands()
+            .entity(entity)
+            .insert((SolveScratch::default(), LastStep::default()));
     }
 }
 

@@ -144,7 +144,13 @@ pub fn lifecycle(
         let table = &*table;
         let scratch = &*scratch;
         for_each_table!(q, |(entities, effects, mut ages, lives, xs, vs, fs, ms)| {
-            let data = (entities, effects, &mut *ages, lives, (xs, vs, fs, ms));
+            let data = (
+                entities,
+                effects,
+                ages.bypass_change_detection(),
+                lives,
+                (xs, vs, fs, ms),
+            );
             par_for_slices(
                 par.parallel,
                 data,
