@@ -44,7 +44,11 @@ pub fn in_world(x: Vec3) -> bool {
 #[must_use]
 #[inline]
 pub fn state_is_finite(x: Vec3, v: Vec3, f: Vec3, m: f32) -> bool {
-    x.is_finite() && v.is_finite() && f.is_finite() && m.is_finite() && m > 0.0
+    // `a * 0` is 0 (or -0) for finite `a` and NaN for an infinite or NaN one, and a sum of
+    // zeros is zero: one vector test for all ten numbers (no lane can overflow, unlike a sum
+    // of the values themselves).
+    let zeros = x * 0.0 + v * 0.0 + f * 0.0 + Vec3::splat(m * 0.0);
+    zeros.cmpeq(Vec3::ZERO).all() && m > 0.0
 }
 
 /// Whether a node of a coupled solve (a spring network) may take part in it at step `dt`
@@ -63,6 +67,40 @@ pub fn coupled_state_is_usable(x: Vec3, v: Vec3, f: Vec3, m: f32, dt: f32) -> bo
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The one-vector test agrees with the plain per-number one for every slot of the state
+    /// and every kind of value, the largest finite ones included (their sum would overflow).
+    #[test]
+    fn state_is_finite_matches_plain_test() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -3.5e-42,
+            f32::MAX,
+            -f32::MAX,
+            f32::MIN_POSITIVE,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let plain = |s: &[f32; 10]| s.iter().all(|a| a.is_finite()) && s[9] > 0.0;
+        for slot in 0..10 {
+            for &a in &values {
+                for &rest in &[1.0f32, f32::MAX, -f32::MAX] {
+                    let mut s = [rest; 10];
+                    s[slot] = a;
+                    let got = state_is_finite(
+                        Vec3::new(s[0], s[1], s[2]),
+                        Vec3::new(s[3], s[4], s[5]),
+                        Vec3::new(s[6], s[7], s[8]),
+                        s[9],
+                    );
+                    assert_eq!(got, plain(&s), "slot {slot}, value {a}, others {rest}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn bound_and_reach() {

@@ -70,7 +70,7 @@ use serde::{Deserialize, Serialize};
 use crate::components::{Age, EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
 use crate::integrate::IntegrationPasses;
-use crate::parallel::{Parallelism, for_each_table, par_for_slices};
+use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
 /// A collider of an effect, as written in presets.
@@ -282,7 +282,6 @@ pub struct Hit {
 /// of its particles (they sit together in their table) rather than once per particle.
 #[derive(Clone, Copy)]
 struct EffectPlan<'a> {
-    effect: EffectId,
     /// `None`: the effect does not collide in this substep.
     sets: Option<(&'a ColliderSet, Option<&'a ColliderSet>)>,
     dt: f32,
@@ -305,7 +304,6 @@ impl<'a> EffectPlan<'a> {
         world: &'a ColliderSet,
     ) -> Self {
         let mut plan = Self {
-            effect,
             sets: None,
             dt: 0.0,
             lag: 0.0,
@@ -406,74 +404,90 @@ pub fn collide_particles(
             effects,
         );
         par_for_slices(par.parallel, data, |(entities, xs, x0s, vs, effects)| {
-            let mut lookup = table.lookup();
             let mut scratch = Vec::new();
             let mut local = CollideScratch::default();
-            let mut plan: Option<EffectPlan> = None;
-            let items = entities.iter().zip(xs.iter_mut()).zip(x0s);
-            for (((entity, x), x0), (v, e)) in items.zip(vs.iter_mut().zip(effects)) {
-                let plan = match plan {
-                    Some(p) if p.effect == *e => p,
-                    _ => *plan.insert(EffectPlan::new(*e, lookup.params(*e), passes, world_set)),
-                };
+            for_each_run(effects, |e, run| {
+                let plan = EffectPlan::new(e, table.params(e), passes, world_set);
                 let Some((own, world)) = plan.sets else {
-                    continue;
-                };
-                if plan.clear_of_planes(x.0) {
-                    continue;
-                }
-                let mut step = ParticleStep {
-                    x0: x0.0,
-                    x: x.0,
-                    v: v.0,
-                    dt: plan.dt,
-                    lag: plan.lag,
-                    velocity_is_average: plan.velocity_is_average,
+                    return;
                 };
                 let both = [own, world.unwrap_or(own)];
                 let sets: &[&ColliderSet] = if world.is_some() { &both } else { &both[..1] };
-                let record = plan.collision.events;
-                let events = &mut local.events;
-                let mut hit = |h: Hit| {
-                    if record {
-                        events.push(CollisionEvent {
-                            particle: *entity,
-                            effect: *e,
-                            collider: h.collider,
-                            time: plan.offset + h.time,
-                            point: h.point,
-                            normal: h.normal,
-                            dv: h.dv,
-                            outcome: h.on_hit,
-                        });
+                let mut resolve = |x: &mut Position, i: usize| {
+                    let (x0, v, entity) = (&x0s[i], &mut vs[i], entities[i]);
+                    let mut step = ParticleStep {
+                        x0: x0.0,
+                        x: x.0,
+                        v: v.0,
+                        dt: plan.dt,
+                        lag: plan.lag,
+                        velocity_is_average: plan.velocity_is_average,
+                    };
+                    let record = plan.collision.events;
+                    let events = &mut local.events;
+                    let mut hit = |h: Hit| {
+                        if record {
+                            events.push(CollisionEvent {
+                                particle: entity,
+                                effect: e,
+                                collider: h.collider,
+                                time: plan.offset + h.time,
+                                point: h.point,
+                                normal: h.normal,
+                                dv: h.dv,
+                                outcome: h.on_hit,
+                            });
+                        }
+                    };
+                    // Non-finite state is the lifecycle stage's to remove and count; a
+                    // collision must not launder it into a finite position.
+                    let usable = x.0.is_finite() && x0.0.is_finite() && v.0.is_finite();
+                    let killed = match plan.collision.detection {
+                        _ if !usable => false,
+                        Detection::Interference => {
+                            resolve_interference(sets, &mut step, &mut scratch, &mut hit)
+                        }
+                        Detection::Continuous => resolve_continuous(
+                            sets,
+                            &mut step,
+                            plan.collision.max_impacts,
+                            &mut scratch,
+                            &mut hit,
+                        ),
+                    };
+                    if step.x != x.0 {
+                        x.0 = step.x;
+                    }
+                    if step.v != v.0 {
+                        v.0 = step.v;
+                    }
+                    if killed {
+                        local.killed.push(entity);
                     }
                 };
-                // Non-finite state is the lifecycle stage's to remove and count; a collision
-                // must not launder it into a finite position.
-                let usable = x.0.is_finite() && x0.0.is_finite() && v.0.is_finite();
-                let killed = match plan.collision.detection {
-                    _ if !usable => false,
-                    Detection::Interference => {
-                        resolve_interference(sets, &mut step, &mut scratch, &mut hit)
+                match plan.planes_only {
+                    // The common case, the ground: one dot product per particle finds the few
+                    // that end their step inside (a NaN position counts as outside, as in
+                    // `resolve_interference`).
+                    Some([only]) => {
+                        let shapes::Shape::Plane(plane) = &only.shape else {
+                            unreachable!("planes_only holds planes")
+                        };
+                        for (i, x) in run.clone().zip(&mut xs[run]) {
+                            if plane.signed_distance(x.0) < 0.0 {
+                                resolve(x, i);
+                            }
+                        }
                     }
-                    Detection::Continuous => resolve_continuous(
-                        sets,
-                        &mut step,
-                        plan.collision.max_impacts,
-                        &mut scratch,
-                        &mut hit,
-                    ),
-                };
-                if step.x != x.0 {
-                    x.0 = step.x;
+                    _ => {
+                        for (i, x) in run.clone().zip(&mut xs[run]) {
+                            if !plan.clear_of_planes(x.0) {
+                                resolve(x, i);
+                            }
+                        }
+                    }
                 }
-                if step.v != v.0 {
-                    v.0 = step.v;
-                }
-                if killed {
-                    local.killed.push(*entity);
-                }
-            }
+            });
             if !local.events.is_empty() || !local.killed.is_empty() {
                 let mut mine = found_ref.borrow_local_mut();
                 mine.events.append(&mut local.events);

@@ -23,7 +23,7 @@ use bevy_utils::Parallel;
 
 use crate::components::{Age, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity};
 use crate::effect::EffectTable;
-use crate::parallel::{Parallelism, for_each_table, par_for_slices};
+use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::simulation::SimClock;
 
 /// Particles removed because their effect was gone.
@@ -56,46 +56,51 @@ enum Fate {
 pub struct LifecycleScratch {
     doomed: Vec<(Entity, EffectId, Fate)>,
     alive: Vec<u32>,
-    /// Last effect seen live in this pass (particles of one effect sit together).
-    live: Option<EffectId>,
 }
 
 impl LifecycleScratch {
+    /// One run of one effect's particles: ages them by `dt` and dooms the invalid, the
+    /// expired, and (for an effect that is gone) all of them.
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    fn visit(
+    fn visit_run(
         &mut self,
         table: &EffectTable,
         dt: f64,
-        entity: Entity,
         effect: EffectId,
-        age: &mut Age,
-        life: &Lifetime,
-        valid: bool,
+        entities: &[Entity],
+        ages: &mut [Age],
+        lives: &[Lifetime],
+        (xs, vs, fs, ms): (&[Position], &[Velocity], &[Force], &[Mass]),
     ) {
-        if self.live != Some(effect) {
-            if !table.is_live(effect) {
-                self.doomed.push((entity, effect, Fate::Orphan));
-                return;
-            }
-            self.live = Some(effect);
+        if !table.is_live(effect) {
+            self.doomed
+                .extend(entities.iter().map(|&e| (e, effect, Fate::Orphan)));
+            return;
         }
-        age.0 += dt;
-        if !valid {
-            self.doomed.push((entity, effect, Fate::Invalid));
-        } else if age.0 + crate::emit::TIME_SLACK >= f64::from(life.0) {
-            self.doomed.push((entity, effect, Fate::Expired));
-        } else {
-            let i = effect.index();
-            if self.alive.len() <= i {
-                self.alive.resize(table.id_bound().max(i + 1), 0);
+        let mut alive = 0u32;
+        let state = xs.iter().zip(vs).zip(fs.iter().zip(ms));
+        for (((&entity, age), life), ((x, v), (f, m))) in
+            entities.iter().zip(ages).zip(lives).zip(state)
+        {
+            age.0 += dt;
+            let valid = state_is_valid(x, v, f, m) && life.0 > 0.0;
+            let expired = age.0 + crate::emit::TIME_SLACK >= f64::from(life.0);
+            if valid && !expired {
+                alive += 1;
+            } else {
+                let fate = if valid { Fate::Expired } else { Fate::Invalid };
+                self.doomed.push((entity, effect, fate));
             }
-            self.alive[i] += 1;
         }
+        let i = effect.index();
+        if self.alive.len() <= i {
+            self.alive.resize(table.id_bound().max(i + 1), 0);
+        }
+        self.alive[i] += alive;
     }
 }
 
-/// The lifecycle pass's query.
 type LifeQuery<'w, 's> = Query<
     'w,
     's,
@@ -154,17 +159,18 @@ pub fn lifecycle(
             par_for_slices(
                 par.parallel,
                 data,
-                |(entities, effects, ages, lives, state)| {
+                |(entities, effects, ages, lives, (xs, vs, fs, ms))| {
                     let mut s = scratch.borrow_local_mut();
-                    let (xs, vs, fs, ms) = state;
-                    let state = xs.iter().zip(vs).zip(fs.iter().zip(ms));
-                    let ids = entities.iter().zip(effects);
-                    for (((&e, &effect), (age, life)), ((x, v), (f, m))) in
-                        ids.zip(ages.iter_mut().zip(lives)).zip(state)
-                    {
-                        let valid = state_is_valid(x, v, f, m) && life.0 > 0.0;
-                        s.visit(table, dt, e, effect, age, life, valid);
-                    }
+                    for_each_run(effects, |effect, r| {
+                        let state = (
+                            &xs[r.clone()],
+                            &vs[r.clone()],
+                            &fs[r.clone()],
+                            &ms[r.clone()],
+                        );
+                        let (ages, lives) = (&mut ages[r.clone()], &lives[r.clone()]);
+                        s.visit_run(table, dt, effect, &entities[r], ages, lives, state);
+                    });
                 },
             );
         });
@@ -178,7 +184,6 @@ pub fn lifecycle(
             alive[i] += n;
         }
         s.alive.clear();
-        s.live = None;
         doomed.append(&mut s.doomed);
     }
     // Particles a stage condemned ([`Condemned`]) go as invalid, unless already doomed.
