@@ -1,12 +1,33 @@
-//! Benchmark scenes shared by the criterion benches and `mote bench`, and the practical floor
-//! they are compared with: a plain fused struct-of-arrays loop doing the same math.
+//! Benchmark scenes shared by the criterion benches and `mote bench`, and the floors Mote's
+//! pipeline is measured against.
 //!
-//! The scenes are the fountain preset's per-particle pipeline without emission: `n` particles
-//! spread over the fountain's volume, stepped with every stage (the emit stage finds no
-//! emitter). Both sides call the same force, field, integrator and collision kernels of the
-//! engine, so they do exactly the same arithmetic; the ratio is the cost of the ECS pipeline
-//! (separate stage passes over component columns, change ticks, per-particle effect lookups)
-//! over one fused pass.
+//! The scenes are the fountain preset's per-particle pipeline: `n` particles spread over the
+//! fountain's volume, stepped with every stage (the emit stage finds no emitter, except in
+//! [`Scenario::FountainSteady`], where births equal deaths: [`steady`]).
+//!
+//! Each scene is timed three ways besides Mote ([`measure`], [`BenchRecord`]):
+//!
+//! - the **staged and fused floors** ([`floors`]): hand-written struct-of-arrays loops of
+//!   exactly the scene's math, specialised (numbers hoisted from the settings, no dispatch per
+//!   particle, one kernel per integrator, implicit steps in closed form), 8 particles at a time
+//!   ([`wide::f32x8`]), split over the compute pool like Mote. The staged floor makes one pass
+//!   per stage, as Mote does; the fused floor one pass for the whole step. They are honest
+//!   floors because they do the same physics, and it is checked: the tests step every scene
+//!   with Mote and with both floors and compare every particle (`tests/floors.rs`); nothing is
+//!   skipped (the lifecycle check runs and counts survivors, every particle is tested against
+//!   the ground), and the noise scenes call the engine's own noise functions, so the floor
+//!   pays for the noise itself and leaves out only what Mote adds around it. Mote's ratio to
+//!   the staged floor is the cost of its generality at the same number of passes; to the
+//!   fused floor, that plus the cost of staging;
+//! - the **interpreter** ([`Baseline`], the record's `baseline_*` and `ratio`): a generic
+//!   per-particle loop calling the engine's kernels through its compiled effect parameters,
+//!   kept as a cross-check of the kernels' cost. It is slower than Mote (it dispatches per
+//!   particle), so its ratio hides the real gap: the floors are the reference.
+//!
+//! All timings of one record are taken in the same run, interleaved: each round steps every
+//! contender once, in turn, and each figure is the median over the rounds. Memory is measured
+//! too: the resident-set growth of building the scene's simulation, per particle
+//! ([`BenchRecord::resident_bytes_per_particle`]).
 
 use std::time::Instant;
 
@@ -23,6 +44,8 @@ use serde::Serialize;
 
 pub mod colliders;
 pub mod fields;
+pub mod floors;
+pub mod steady;
 
 /// A benchmark scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,6 +67,11 @@ pub enum Scenario {
     /// The drag scene under symplectic Euler with compensated updates
     /// ([`EffectSettings::compensated`]): its cost beside `drag_symplectic_euler`.
     DragCompensated,
+    /// [`Scenario::FountainCurlBaked`] with the fountain's emitter: `n` particles alive at
+    /// every step, births equal to deaths, lifetimes of 2 to 3 s, pre-populated in the steady
+    /// state ([`steady`]). Its record carries the cost of a birth and a death
+    /// ([`BenchRecord::spawn_ns_per_particle`]).
+    FountainSteady,
 }
 
 macro_rules! drag_scenarios {
@@ -55,14 +83,15 @@ macro_rules! drag_scenarios {
             Scenario::FountainCurlBaked,
             $(Scenario::Drag($i),)*
             Scenario::DragCompensated,
+            Scenario::FountainSteady,
         ]
     };
 }
 
 impl Scenario {
     /// Every scene: the four fountains, then the drag scene for every integrator, then the
-    /// compensated drag scene.
-    pub const ALL: [Scenario; 5 + Integrator::ALL.len()] = drag_scenarios!(
+    /// compensated drag scene, then the steady fountain.
+    pub const ALL: [Scenario; 6 + Integrator::ALL.len()] = drag_scenarios!(
         Integrator::ALL[0],
         Integrator::ALL[1],
         Integrator::ALL[2],
@@ -98,13 +127,18 @@ impl Scenario {
                 Integrator::ImplicitCompromise => "drag_implicit_compromise",
             },
             Scenario::DragCompensated => "drag_compensated",
+            Scenario::FountainSteady => "fountain_steady",
         }
     }
 
     /// The scene's effect settings: the fountain without emitters, sized for `n` particles;
-    /// for the drag scenes its gravity and drag with the scene's integrator.
+    /// for the drag scenes its gravity and drag with the scene's integrator; for the steady
+    /// fountain [`steady::settings`].
     #[must_use]
     pub fn settings(self, n: usize) -> EffectSettings {
+        if self == Scenario::FountainSteady {
+            return steady::settings(n);
+        }
         let mut s = mote_preset::fountain();
         s.emitters.clear();
         s.capacity = u32::try_from(n).unwrap_or(u32::MAX);
@@ -139,6 +173,7 @@ impl Scenario {
                 s.integrator = Integrator::SymplecticEuler;
                 s.compensated = true;
             }
+            Scenario::FountainSteady => unreachable!("returned above"),
         }
         s
     }
@@ -170,9 +205,13 @@ pub fn initial_particles(n: usize, seed: u64) -> Vec<(Vec3, Vec3, f32)> {
 /// Lifetime given to benchmark particles (s): longer than any benchmark runs.
 pub const BENCH_LIFETIME: f32 = 1.0e6;
 
-/// A simulation holding the scene with `n` particles.
+/// A simulation holding the scene with `n` particles (for the steady fountain,
+/// [`steady::simulation`] with its births).
 #[must_use]
 pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulation {
+    if scenario == Scenario::FountainSteady {
+        return steady::simulation(n, parallel, true);
+    }
     let settings = scenario.settings(n);
     let mut sim = Simulation::new(StepConfig {
         dt: settings.dt,
@@ -195,7 +234,10 @@ pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulat
     sim
 }
 
-/// The fused struct-of-arrays baseline: one array per quantity, one pass per step.
+/// The interpreter kept as a cross-check: one array per quantity, one pass per step, each
+/// particle through the engine's generic kernels (force sums, field terms, the uniform
+/// integrator form, the collider sets) via its compiled effect parameters. For the steady
+/// fountain it has no births (the interpreter of `fountain_curl_baked`).
 pub struct Baseline {
     params: EffectParams,
     dt: f32,
@@ -337,8 +379,8 @@ fn fused_step(
     }
 }
 
-/// One benchmark result: ns per particle per step, Mote's ECS pipeline against the fused
-/// baseline, measured in the same run.
+/// One benchmark result: ns per particle per step, Mote's ECS pipeline against the scene's
+/// floors and the interpreter, all measured in the same run, interleaved.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchRecord {
     /// Scene name.
@@ -349,33 +391,134 @@ pub struct BenchRecord {
     pub threads: usize,
     /// Mote's pipeline (ns per particle per step).
     pub mote_ns_per_particle_step: f64,
-    /// The fused struct-of-arrays loop (ns per particle per step).
+    /// The interpreter, [`Baseline`] (ns per particle per step).
     pub baseline_ns_per_particle_step: f64,
     /// `mote / baseline`.
     pub ratio: f64,
+    /// The staged floor, [`floors::FloorKind::Staged`] (ns per particle per step).
+    pub staged_floor_ns_per_particle_step: f64,
+    /// The fused floor, [`floors::FloorKind::Fused`] (ns per particle per step).
+    pub fused_floor_ns_per_particle_step: f64,
+    /// `mote / staged floor`.
+    pub ratio_to_staged_floor: f64,
+    /// `mote / fused floor`.
+    pub ratio_to_fused_floor: f64,
+    /// Resident bytes per particle of the scene's simulation: the growth of the process's
+    /// resident set (`/proc/self/statm`, resident pages times the page size) from just
+    /// before to just after [`build_simulation`] (the world, the effect, its baked grid and
+    /// the `n` spawned particles), divided by `n`. Measured before anything else of the record
+    /// is built. It counts pages the build touched for the first time: memory the allocator
+    /// kept from earlier records and hands out again is not counted, and tables grown by
+    /// doubling count only the pages written. `None` where `/proc` is missing.
+    pub resident_bytes_per_particle: Option<f64>,
+    /// The cost of one birth plus one death (ns), from the steady scene: (ns per step of the
+    /// steady scene - ns per step of its twin without births or deaths, same `n`, interleaved)
+    /// / births per step ([`steady`]). A difference of two timings. `None` for scenes without
+    /// births.
+    pub spawn_ns_per_particle: Option<f64>,
 }
 
-/// Times `steps` steps (after `warmup`), returning ns per particle per step.
-fn time_steps(n: usize, warmup: usize, steps: usize, mut step: impl FnMut()) -> f64 {
-    for _ in 0..warmup {
-        step();
-    }
-    let start = Instant::now();
-    for _ in 0..steps {
-        step();
-    }
-    start.elapsed().as_secs_f64() * 1e9 / (steps as f64 * n as f64)
+/// The process's resident set (bytes): `/proc/self/statm`'s resident pages times the page
+/// size (`KernelPageSize` of `/proc/self/smaps`, 4096 if it cannot be read). `None` without
+/// `/proc`.
+#[must_use]
+pub fn resident_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * page_size())
 }
 
-/// Runs one scene at `n` particles with one thread or all, Mote and baseline side by side.
+/// The kernel's page size (bytes), from the first `KernelPageSize` of `/proc/self/smaps`.
+fn page_size() -> u64 {
+    use std::io::BufRead;
+    static PAGE: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *PAGE.get_or_init(|| {
+        let read = || -> Option<u64> {
+            let file = std::fs::File::open("/proc/self/smaps").ok()?;
+            let line = std::io::BufReader::new(file)
+                .lines()
+                .map_while(Result::ok)
+                .find(|l| l.starts_with("KernelPageSize:"))?;
+            let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+            Some(kb * 1024)
+        };
+        read().unwrap_or(4096)
+    })
+}
+
+/// Times interleaved contenders: `warmup` untimed steps of each, then `rounds` rounds in which
+/// every contender steps once (the order rotating from round to round); returns each
+/// contender's median step time (ns).
+fn interleaved(warmup: usize, rounds: usize, contenders: &mut [&mut dyn FnMut()]) -> Vec<f64> {
+    for step in contenders.iter_mut() {
+        for _ in 0..warmup {
+            step();
+        }
+    }
+    let k = contenders.len();
+    let mut times = vec![Vec::with_capacity(rounds); k];
+    for round in 0..rounds.max(1) {
+        for j in 0..k {
+            let c = (round + j) % k;
+            let start = Instant::now();
+            (contenders[c])();
+            times[c].push(start.elapsed().as_secs_f64() * 1e9);
+        }
+    }
+    times
+        .into_iter()
+        .map(|mut t| {
+            t.sort_by(f64::total_cmp);
+            let m = t.len() / 2;
+            if t.len() % 2 == 1 {
+                t[m]
+            } else {
+                0.5 * (t[m - 1] + t[m])
+            }
+        })
+        .collect()
+}
+
+/// Runs one scene at `n` particles with one thread or all: Mote, the staged and fused floors
+/// and the interpreter, `steps` interleaved rounds after 2 warm-up steps each (for the steady
+/// fountain its twin without births too). See [`BenchRecord`].
 #[must_use]
 pub fn measure(scenario: Scenario, n: usize, parallel: bool, steps: usize) -> BenchRecord {
     let pool = mote_engine::parallel::init_compute_pool();
+    let before = resident_bytes();
     let mut sim = build_simulation(scenario, n, parallel);
-    let mote = time_steps(n, 2, steps, || sim.step());
+    let after = resident_bytes();
+    let resident = before
+        .zip(after)
+        .map(|(b, a)| (a as f64 - b as f64) / n.max(1) as f64);
+    let mut twin =
+        (scenario == Scenario::FountainSteady).then(|| steady::simulation(n, parallel, false));
     let mut base = Baseline::new(scenario, n);
-    let baseline = time_steps(n, 2, steps, || base.step(parallel));
-    std::hint::black_box(base.alive());
+    let mut staged = floors::Floor::new(scenario, n, floors::FloorKind::Staged);
+    let mut fused = floors::Floor::new(scenario, n, floors::FloorKind::Fused);
+    let mut mote_step = || sim.step();
+    let mut base_step = || base.step(parallel);
+    let mut staged_step = || staged.step(parallel);
+    let mut fused_step = || fused.step(parallel);
+    let mut contenders: Vec<&mut dyn FnMut()> = vec![
+        &mut mote_step,
+        &mut staged_step,
+        &mut fused_step,
+        &mut base_step,
+    ];
+    let mut twin_step = twin.as_mut().map(|t| move || t.step());
+    if let Some(t) = twin_step.as_mut() {
+        contenders.push(t);
+    }
+    let ns = interleaved(2, steps, &mut contenders);
+    drop(contenders);
+    std::hint::black_box((base.alive(), staged.alive(), fused.alive()));
+    let per = |t: f64| t / n.max(1) as f64;
+    let (mote, floor_staged, floor_fused, baseline) =
+        (per(ns[0]), per(ns[1]), per(ns[2]), per(ns[3]));
+    let spawn = ns
+        .get(4)
+        .map(|&twin| (ns[0] - twin) / steady::births_per_step(n));
     BenchRecord {
         scenario: scenario.name().to_owned(),
         particles: n,
@@ -383,6 +526,12 @@ pub fn measure(scenario: Scenario, n: usize, parallel: bool, steps: usize) -> Be
         mote_ns_per_particle_step: mote,
         baseline_ns_per_particle_step: baseline,
         ratio: mote / baseline,
+        staged_floor_ns_per_particle_step: floor_staged,
+        fused_floor_ns_per_particle_step: floor_fused,
+        ratio_to_staged_floor: mote / floor_staged,
+        ratio_to_fused_floor: mote / floor_fused,
+        resident_bytes_per_particle: resident,
+        spawn_ns_per_particle: spawn,
     }
 }
 
