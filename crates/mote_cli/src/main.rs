@@ -609,6 +609,10 @@ fn bench_fields(json: bool, particles: Vec<usize>, steps: usize) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// `mote bench` (the per-particle scenes): per scene, count and thread setting, Mote beside
+/// the interpreter and the scene's staged and fused floors (ns per particle per step, all in
+/// one interleaved run), resident bytes per particle, and for the steady fountain the cost of a
+/// birth plus a death.
 fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) -> ExitCode {
     let scenarios: Vec<Scenario> = Scenario::ALL
         .into_iter()
@@ -630,8 +634,23 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
     let steps = steps.max(1);
     if !json {
         println!(
-            "{:<38} {:>10} {:>7} {:>12} {:>12} {:>7}",
-            "scenario", "particles", "threads", "mote ns/p/s", "fused ns/p/s", "ratio"
+            "ns per particle per step: Mote, the interpreter, the staged and fused floors; \
+             /x = Mote / x; B/p = resident bytes per particle; spawn = ns per birth + death"
+        );
+        println!(
+            "{:<38} {:>9} {:>3} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>7} {:>6} {:>8}",
+            "scenario",
+            "particles",
+            "thr",
+            "mote",
+            "interp",
+            "/interp",
+            "staged",
+            "fused",
+            "/staged",
+            "/fused",
+            "B/p",
+            "spawn"
         );
     }
     for scenario in scenarios {
@@ -644,14 +663,26 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
                         return ExitCode::FAILURE;
                     }
                 } else {
+                    let resident = r
+                        .resident_bytes_per_particle
+                        .map_or_else(|| "-".to_owned(), |b| format!("{b:.0}"));
+                    let spawn = r
+                        .spawn_ns_per_particle
+                        .map_or_else(|| "-".to_owned(), |s| format!("{s:.0}"));
                     println!(
-                        "{:<38} {:>10} {:>7} {:>12.2} {:>12.2} {:>7.2}",
+                        "{:<38} {:>9} {:>3} {:>8.2} {:>8.2} {:>7.2} {:>8.2} {:>8.2} {:>8.2} {:>7.2} {:>6} {:>8}",
                         r.scenario,
                         r.particles,
                         r.threads,
                         r.mote_ns_per_particle_step,
                         r.baseline_ns_per_particle_step,
-                        r.ratio
+                        r.ratio,
+                        r.staged_floor_ns_per_particle_step,
+                        r.fused_floor_ns_per_particle_step,
+                        r.ratio_to_staged_floor,
+                        r.ratio_to_fused_floor,
+                        resident,
+                        spawn
                     );
                 }
             }
