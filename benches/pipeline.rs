@@ -1,10 +1,16 @@
-//! Criterion benches of Mote's per-particle pipeline, each beside the fused struct-of-arrays
-//! loop doing the same math, and of the implicit solve on a spring grid.
+//! Criterion benches of Mote's per-particle pipeline, each beside the scene's hand-written
+//! floors (`mote_bench::floors`: `floor_staged`, one pass per stage, and `floor_fused`, one
+//! pass per step, both doing exactly the scene's math) and the interpreter cross-check, and of
+//! the implicit solve on a spring grid.
 //!
 //! - `fountain*/N`: the fountain's pipeline (no emission), at 100k and 1M particles, one
-//!   thread and the compute pool;
-//! - `drag/<method>`: gravity and drag at 100k particles, stepped by each integrator (its
-//!   extra force passes included);
+//!   thread and the compute pool: `mote`, `floor_staged`, `floor_fused` and the interpreter
+//!   (`fused_soa`, the old name of `mote_bench::Baseline`);
+//! - `fountain_steady/N`: the steady fountain (births equal deaths, curl wind baked), at 100k
+//!   and 1M, `mote` beside the floors (with their hand-written births and deaths);
+//! - `drag/<scene>/1t`: gravity and drag at 100k particles, stepped by each integrator (its
+//!   extra force passes included), one thread, beside `drag/<scene>/floor_staged` and
+//!   `drag/<scene>/floor_fused`;
 //! - `spring_grid/100x100/<method>`: one step of a 100 x 100 cloth-like spring grid
 //!   (`K/m ~ 1e6 1/s^2`, dt = 1/60 s) by the implicit methods (Newton + conjugate gradients);
 //! - `cloth_springs/100x100`: one force pass over that grid's 29 601 springs, through the
@@ -33,6 +39,7 @@ use criterion::{
 use mote::Integrator;
 use mote::Vec3;
 use mote::forces::mutual::MutualGravityMethod;
+use mote_bench::floors::{Floor, FloorKind};
 use mote_bench::{
     Baseline, GravityKernel, Scenario, build_simulation, force_pass, mutual_gravity_scene,
     spring_grid, spring_network_inputs,
@@ -41,6 +48,28 @@ use std::time::Duration;
 
 const PARTICLES: [usize; 2] = [100_000, 1_000_000];
 
+/// Mote's step and the scene's two floors, in `group` under `mote`, `floor_staged` and
+/// `floor_fused` (`/<threads>t`).
+fn mote_and_floors(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    scenario: Scenario,
+    n: usize,
+    parallel: bool,
+    threads: usize,
+) {
+    let mut sim = build_simulation(scenario, n, parallel);
+    group.bench_function(BenchmarkId::new("mote", format!("{threads}t")), |b| {
+        b.iter(|| sim.step());
+    });
+    drop(sim);
+    for kind in [FloorKind::Staged, FloorKind::Fused] {
+        let mut floor = Floor::new(scenario, n, kind);
+        group.bench_function(BenchmarkId::new(kind.name(), format!("{threads}t")), |b| {
+            b.iter(|| floor.step(parallel));
+        });
+    }
+}
+
 fn pipeline(c: &mut Criterion) {
     let pool = mote::parallel::init_compute_pool();
     for scenario in [
@@ -48,6 +77,7 @@ fn pipeline(c: &mut Criterion) {
         Scenario::FountainNoiseless,
         Scenario::FountainCurl,
         Scenario::FountainCurlBaked,
+        Scenario::FountainSteady,
     ] {
         for n in PARTICLES {
             let mut group = c.benchmark_group(format!("{}/{n}", scenario.name()));
@@ -57,14 +87,16 @@ fn pipeline(c: &mut Criterion) {
                 .throughput(Throughput::Elements(n as u64));
             for parallel in [false, true] {
                 let threads = if parallel { pool } else { 1 };
-                let mut sim = build_simulation(scenario, n, parallel);
-                group.bench_function(BenchmarkId::new("mote", format!("{threads}t")), |b| {
-                    b.iter(|| sim.step());
-                });
-                let mut base = Baseline::new(scenario, n);
-                group.bench_function(BenchmarkId::new("fused_soa", format!("{threads}t")), |b| {
-                    b.iter(|| base.step(parallel));
-                });
+                mote_and_floors(&mut group, scenario, n, parallel, threads);
+                if scenario != Scenario::FountainSteady {
+                    let mut base = Baseline::new(scenario, n);
+                    group.bench_function(
+                        BenchmarkId::new("fused_soa", format!("{threads}t")),
+                        |b| {
+                            b.iter(|| base.step(parallel));
+                        },
+                    );
+                }
             }
             group.finish();
         }
@@ -87,6 +119,13 @@ fn integrators(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new(scenario.name(), "1t"), |b| {
             b.iter(|| sim.step());
         });
+        drop(sim);
+        for kind in [FloorKind::Staged, FloorKind::Fused] {
+            let mut floor = Floor::new(scenario, n, kind);
+            group.bench_function(BenchmarkId::new(scenario.name(), kind.name()), |b| {
+                b.iter(|| floor.step(false));
+            });
+        }
     }
     group.finish();
 }
