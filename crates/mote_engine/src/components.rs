@@ -4,6 +4,7 @@
 //! kept to plain `Vec3`/`f32` values so each component's column is small and contiguous.
 
 use bevy_ecs::prelude::*;
+use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +20,9 @@ use serde::{Deserialize, Serialize};
 /// is added only to particles whose effect needs it (implicit, predictor, staggered or
 /// compensated methods, substeps): see [`crate::integrate::needs_solve_state`]. Entities with a `Position` but no `EffectId` (an attractor's
 /// anchor, a pin's target) carry the same components but are no particle of any effect.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, Pod, Zeroable,
+)]
 #[require(
     PreviousPosition,
     Velocity,
@@ -30,6 +33,7 @@ use serde::{Deserialize, Serialize};
     Lifetime,
     ParticleId = ParticleId::UNASSIGNED
 )]
+#[repr(transparent)]
 pub struct Position(pub Vec3);
 
 /// Position at the start of the current step, in metres (m).
@@ -38,16 +42,23 @@ pub struct Position(pub Vec3);
 /// `x(t)` of the notes' numerical implementation 1 (the step's average velocity is
 /// `(x(t + dt) - x(t)) / dt`), and a renderer interpolates `lerp(previous, position, alpha)`
 /// with the factor that [`Simulation::advance`](crate::Simulation::advance) returns.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, Pod, Zeroable,
+)]
+#[repr(transparent)]
 pub struct PreviousPosition(pub Vec3);
 
 /// Velocity of a particle, in metres per second (m/s).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, Pod, Zeroable,
+)]
+#[repr(transparent)]
 pub struct Velocity(pub Vec3);
 
 /// Mass of a particle, in kilograms (kg). Always finite and strictly positive; a particle whose
 /// mass stops being so is removed (and counted) by the lifecycle stage.
-#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Pod, Zeroable)]
+#[repr(transparent)]
 pub struct Mass(pub f32);
 
 impl Default for Mass {
@@ -65,7 +76,8 @@ impl Default for Mass {
 /// `|m g| / (s D)`. Emitters draw it from
 /// [`EmitterSettings::cross_section`](crate::EmitterSettings::cross_section). Spring damping
 /// is not air drag and does not scale.
-#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Pod, Zeroable)]
+#[repr(transparent)]
 pub struct CrossSection(pub f32);
 
 impl Default for CrossSection {
@@ -80,19 +92,26 @@ impl Default for CrossSection {
 /// [`MoteSystems::AccumulateForces`](crate::MoteSystems::AccumulateForces) and
 /// [`MoteSystems::Advect`](crate::MoteSystems::Advect) (fields acting as wind), read by
 /// [`MoteSystems::Integrate`](crate::MoteSystems::Integrate) as `a = F / m`.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, Pod, Zeroable,
+)]
+#[repr(transparent)]
 pub struct Force(pub Vec3);
 
 /// Time since the particle was emitted, in seconds (s). Advanced by the lifecycle stage. Kept in
 /// f64 so that a sum of many steps does not drift (in f32, sixty steps of 1/60 s add up to less
 /// than one second).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, Pod, Zeroable,
+)]
+#[repr(transparent)]
 pub struct Age(pub f64);
 
 /// Lifetime in seconds (s): the lifecycle stage despawns the particle on the step at which
 /// `age >= lifetime` (with [`TIME_SLACK`](crate::emit::TIME_SLACK) for the round-off of the
 /// age's sum). A lifetime that is not > 0 (NaN included) is invalid state.
-#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Pod, Zeroable)]
+#[repr(transparent)]
 pub struct Lifetime(pub f32);
 
 impl Default for Lifetime {
@@ -124,9 +143,22 @@ impl ParticleId {
 /// Ties an entity (a particle or an emitter) to the effect whose settings act on it: its
 /// forces, fields, colliders, integrator and capacity. See [`Effect`](crate::Effect).
 #[derive(
-    Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+    Component,
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    Pod,
+    Zeroable,
 )]
 #[component(on_add = crate::lifecycle::census::effect_id_added)]
+#[repr(transparent)]
 pub struct EffectId(pub u32);
 
 impl EffectId {

@@ -21,6 +21,7 @@
 pub mod bounds;
 pub mod budget;
 pub mod collide;
+pub mod columns;
 pub mod components;
 pub mod effect;
 pub mod emit;

@@ -21,6 +21,7 @@ pub use census::{Removal, remove_particles};
 use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
 
+use crate::columns::{any_non_finite, any_not_positive_finite, flat, flat_mut};
 use crate::components::{Age, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
@@ -78,19 +79,36 @@ impl LifecycleScratch {
                 .extend(entities.iter().map(|&e| (e, effect, Fate::Orphan)));
             return;
         }
-        let mut alive = 0u32;
-        let state = xs.iter().zip(vs).zip(fs.iter().zip(ms));
-        for (((&entity, age), life), ((x, v), (f, m))) in
-            entities.iter().zip(ages).zip(lives).zip(state)
-        {
-            age.0 += dt;
-            let valid = state_is_valid(x, v, f, m) && life.0 > 0.0;
-            let expired = age.0 + crate::emit::TIME_SLACK >= f64::from(life.0);
-            if valid && !expired {
-                alive += 1;
-            } else {
-                let fate = if valid { Fate::Expired } else { Fate::Invalid };
-                self.doomed.push((entity, effect, fate));
+        // The common case first: one vectorised pass ages the run and tells whether any of
+        // its particles leaves (expired, or a number that is not finite, a mass not > 0; a
+        // lifetime not > 0 or NaN fails `age + slack < lifetime`); only then is the run walked
+        // particle by particle.
+        let slack = crate::emit::TIME_SLACK;
+        let leaving = flat_mut::<Age, f64>(ages)
+            .iter_mut()
+            .zip(flat::<Lifetime, f32>(lives))
+            .fold(0u32, |acc, (a, &l)| {
+                *a += dt;
+                acc | u32::from(!(*a + slack < f64::from(l)))
+            })
+            != 0
+            || any_non_finite(flat(xs))
+            || any_non_finite(flat(vs))
+            || any_non_finite(flat(fs))
+            || any_not_positive_finite(flat(ms));
+        let mut alive = entities.len() as u32;
+        if leaving {
+            let state = xs.iter().zip(vs).zip(fs.iter().zip(ms));
+            for (((&entity, age), life), ((x, v), (f, m))) in
+                entities.iter().zip(ages.iter()).zip(lives).zip(state)
+            {
+                let valid = state_is_valid(x, v, f, m) && life.0 > 0.0;
+                let expired = age.0 + slack >= f64::from(life.0);
+                if !valid || expired {
+                    alive -= 1;
+                    let fate = if valid { Fate::Expired } else { Fate::Invalid };
+                    self.doomed.push((entity, effect, fate));
+                }
             }
         }
         let i = effect.index();
