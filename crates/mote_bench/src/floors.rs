@@ -440,13 +440,13 @@ impl Grid {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn contains(&self, x: Vec3) -> bool {
         x.cmpge(self.min).all() && x.cmple(self.max).all()
     }
 
     /// Trilinear interpolation of the cell holding `x` (inside the box).
-    #[inline]
+    #[inline(always)]
     fn sample(&self, x: Vec3) -> Vec3 {
         let axis = |a: usize| {
             let t = ((x[a] - self.min[a]) * self.inv_h[a])
@@ -542,13 +542,39 @@ struct BakedWind<'a> {
 impl WindField for BakedWind<'_> {
     #[inline(always)]
     fn velocity8(&self, x: V8) -> V8 {
-        x.map_points(|p| {
+        let (xs, ys, zs) = (x.x.to_array(), x.y.to_array(), x.z.to_array());
+        let mut u = [[0.0f32; 8]; 3];
+        let mut outside = 0u32;
+        for l in 0..8 {
+            let p = Vec3::new(xs[l], ys[l], zs[l]);
             if self.grid.contains(p) {
-                self.grid.sample(p)
+                let v = self.grid.sample(p);
+                (u[0][l], u[1][l], u[2][l]) = (v.x, v.y, v.z);
             } else {
-                self.constant + self.noise.velocity(p, 0.0)
+                outside |= 1 << l;
             }
-        })
+        }
+        if outside != 0 {
+            self.outside(&x, &mut u, outside);
+        }
+        V8 {
+            x: f32x8::new(u[0]),
+            y: f32x8::new(u[1]),
+            z: f32x8::new(u[2]),
+        }
+    }
+}
+
+impl BakedWind<'_> {
+    /// The lanes in `outside` (bits): outside the grid's box, the direct curl noise (rare:
+    /// out of the common path).
+    #[cold]
+    #[inline(never)]
+    fn outside(&self, x: &V8, u: &mut [[f32; 8]; 3], outside: u32) {
+        for l in (0..8).filter(|l| outside & (1 << l) != 0) {
+            let v = self.constant + self.noise.velocity(x.lane(l), 0.0);
+            (u[0][l], u[1][l], u[2][l]) = (v.x, v.y, v.z);
+        }
     }
 }
 
