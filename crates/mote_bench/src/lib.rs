@@ -406,10 +406,13 @@ pub struct BenchRecord {
     /// Resident bytes per particle of the scene's simulation: the growth of the process's
     /// resident set (`/proc/self/statm`, resident pages times the page size) from just
     /// before to just after [`build_simulation`] (the world, the effect, its baked grid and
-    /// the `n` spawned particles), divided by `n`. Measured before anything else of the record
-    /// is built. It counts pages the build touched for the first time: memory the allocator
-    /// kept from earlier records and hands out again is not counted, and tables grown by
-    /// doubling count only the pages written. `None` where `/proc` is missing.
+    /// the `n` spawned particles), divided by `n` ([`resident_bytes_per_particle`]). It counts
+    /// the pages the build touched for the first time, so it must run in a process that has
+    /// not freed memory the allocator could hand out again: `mote bench` measures it in a
+    /// fresh child process per scene and count ([`measure_with_resident`]); [`measure`] alone
+    /// measures it in its own process, before anything else of the record is built, where an
+    /// earlier record's freed memory can make it read low (even 0). `None` where `/proc` is
+    /// missing.
     pub resident_bytes_per_particle: Option<f64>,
     /// The cost of one birth plus one death (ns), from the steady scene: (ns per step of the
     /// steady scene - ns per step of its twin without births or deaths, same `n`, interleaved)
@@ -479,18 +482,49 @@ fn interleaved(warmup: usize, rounds: usize, contenders: &mut [&mut dyn FnMut()]
         .collect()
 }
 
+/// Resident bytes per particle of building the scene's simulation in this process: the
+/// resident-set growth ([`resident_bytes`]) across [`build_simulation`] (after the compute pool
+/// exists), divided by `n`; the simulation is dropped. Meaningful in a fresh process (see
+/// [`BenchRecord::resident_bytes_per_particle`]).
+#[must_use]
+pub fn resident_bytes_per_particle(scenario: Scenario, n: usize) -> Option<f64> {
+    mote_engine::parallel::init_compute_pool();
+    let before = resident_bytes()?;
+    let sim = build_simulation(scenario, n, false);
+    let after = resident_bytes()?;
+    drop(sim);
+    Some((after as f64 - before as f64) / n.max(1) as f64)
+}
+
 /// Runs one scene at `n` particles with one thread or all: Mote, the staged and fused floors
 /// and the interpreter, `steps` interleaved rounds after 2 warm-up steps each (for the steady
-/// fountain its twin without births too). See [`BenchRecord`].
+/// fountain its twin without births too). The resident bytes are measured in this process
+/// (see [`BenchRecord::resident_bytes_per_particle`]; [`measure_with_resident`] takes them
+/// from elsewhere).
 #[must_use]
 pub fn measure(scenario: Scenario, n: usize, parallel: bool, steps: usize) -> BenchRecord {
+    measure_with_resident(scenario, n, parallel, steps, None)
+}
+
+/// [`measure`], with the resident bytes per particle given (measured in a fresh process);
+/// `None`: measured in this process, before the rest of the record is built.
+#[must_use]
+pub fn measure_with_resident(
+    scenario: Scenario,
+    n: usize,
+    parallel: bool,
+    steps: usize,
+    resident: Option<f64>,
+) -> BenchRecord {
     let pool = mote_engine::parallel::init_compute_pool();
-    let before = resident_bytes();
+    let before = resident.is_none().then(resident_bytes).flatten();
     let mut sim = build_simulation(scenario, n, parallel);
-    let after = resident_bytes();
-    let resident = before
-        .zip(after)
-        .map(|(b, a)| (a as f64 - b as f64) / n.max(1) as f64);
+    let after = resident.is_none().then(resident_bytes).flatten();
+    let resident = resident.or_else(|| {
+        before
+            .zip(after)
+            .map(|(b, a)| (a as f64 - b as f64) / n.max(1) as f64)
+    });
     let mut twin =
         (scenario == Scenario::FountainSteady).then(|| steady::simulation(n, parallel, false));
     let mut base = Baseline::new(scenario, n);

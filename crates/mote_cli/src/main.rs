@@ -613,7 +613,13 @@ fn bench_fields(json: bool, particles: Vec<usize>, steps: usize) -> ExitCode {
 /// the interpreter and the scene's staged and fused floors (ns per particle per step, all in
 /// one interleaved run), resident bytes per particle, and for the steady fountain the cost of a
 /// birth plus a death.
+///
+/// The resident bytes of each scene and count are measured in a fresh child process (this
+/// binary, `bench --scenario S --particles N` with `MOTE_BENCH_RESIDENT_ONLY` set, which prints
+/// only that number): in this process the allocator hands earlier records' freed memory out
+/// again, which the resident set does not see grow.
 fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) -> ExitCode {
+    const RESIDENT_ONLY: &str = "MOTE_BENCH_RESIDENT_ONLY";
     let scenarios: Vec<Scenario> = Scenario::ALL
         .into_iter()
         .filter(|s| only.is_none_or(|name| s.name() == name))
@@ -632,6 +638,30 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
         particles
     };
     let steps = steps.max(1);
+    if std::env::var_os(RESIDENT_ONLY).is_some() {
+        // The child: each scene's resident bytes per particle, one line each.
+        for &scenario in &scenarios {
+            for &n in &counts {
+                let b = mote_bench::resident_bytes_per_particle(scenario, n.max(1));
+                println!("{}", b.map_or_else(|| "-".to_owned(), |b| b.to_string()));
+            }
+        }
+        return ExitCode::SUCCESS;
+    }
+    // The parent: one fresh child per scene and count (`None` if it fails: then measured here).
+    let resident_in_child = |scenario: Scenario, n: usize| -> Option<f64> {
+        let exe = std::env::current_exe().ok()?;
+        let out = std::process::Command::new(exe)
+            .args(["bench", "--scenario", scenario.name(), "--particles"])
+            .arg(n.to_string())
+            .env(RESIDENT_ONLY, "1")
+            .output()
+            .ok()?;
+        if !out.status.success() {
+            return None;
+        }
+        String::from_utf8(out.stdout).ok()?.trim().parse().ok()
+    };
     if !json {
         println!(
             "ns per particle per step: Mote, the interpreter, the staged and fused floors; \
@@ -655,8 +685,11 @@ fn bench(json: bool, particles: Vec<usize>, steps: usize, only: Option<&str>) ->
     }
     for scenario in scenarios {
         for &n in &counts {
+            let n = n.max(1);
+            let resident = resident_in_child(scenario, n);
             for parallel in [false, true] {
-                let r: BenchRecord = mote_bench::measure(scenario, n.max(1), parallel, steps);
+                let r: BenchRecord =
+                    mote_bench::measure_with_resident(scenario, n, parallel, steps, resident);
                 if json {
                     if let Err(e) = print_json_line(&r) {
                         eprintln!("error: {e}");
