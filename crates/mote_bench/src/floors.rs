@@ -19,8 +19,10 @@
 //!   lifetime, an `f64` age (as Mote keeps it: an f32 sum of 1/60 s drifts);
 //! - **8 wide**: every loop walks its arrays 8 particles at a time as [`wide::f32x8`] (the
 //!   last few particles padded into one more group), so it is SIMD whatever the compiler
-//!   decides; the rare per-particle work (a collision, a Perlin sample, a trilinear lookup) is
-//!   scalar;
+//!   decides (on the default x86-64 target, SSE2 like the rest of the build, an `f32x8` is two
+//!   4-wide halves); the rare per-particle work (a collision, a Perlin sample, a trilinear
+//!   lookup) is scalar. The loops are specialised to the scene's wind kind and ground too (the
+//!   choice made once per step), so the common path carries nothing it does not use;
 //! - **split over `bevy_tasks::ComputeTaskPool`** when `parallel`: one contiguous chunk per
 //!   thread (none smaller than [`MIN_PARTICLES_PER_TASK`], as in Mote), like
 //!   [`crate::Baseline::step`].
@@ -37,10 +39,21 @@
 //!   never leaves registers (it is not stored), the previous position is still written (Mote
 //!   exposes it for interpolation).
 //!
+//! The steady fountain ([`steady`]) adds a hand-written birth and death to both: the births due
+//! in the step (the emitter's rate accumulated as the engine does, the same cone, speed, mass
+//! and lifetime draws from the floor's own random stream) are appended to the arrays before the
+//! passes, and the particles the lifecycle check finds expired are swap-removed after them.
+//!
 //! Mote's ratio to the staged floor is the cost of its generality (component tables, change
 //! ticks, per-effect plans, generic kernels, extra solver passes) at the same number of
 //! passes; its ratio to the fused floor adds the cost of staging itself (each pass streams the
-//! arrays again).
+//! arrays again). The fused floor is usually the lower; where a lookup table dominates (the
+//! baked grid, 3.4 MB of nodes read at random) the staged floor's narrower advect pass keeps
+//! more of the table in cache and can be as fast or faster. At a million particles the
+//! floors are bound by memory bandwidth: the fused
+//! floor reads and writes about 84 bytes per particle per step (position, velocity, mass,
+//! lifetime and age read; previous position, position, velocity and age written), the staged
+//! floor about 210.
 //!
 //! # Why they are honest
 //!
@@ -72,7 +85,11 @@
 //!   methods' kick length is one number for all particles (they share their step history).
 //!
 //! The floors do not call `mote_engine::effect::EffectParams` or the engine's stage kernels;
-//! only the noise functions and the grid bake named above, and the settings types.
+//! only the noise functions and the grid bake named above, and the settings types. They
+//! implement what the bench scenes use (gravity and drag, at most one wind field of constant
+//! plus Perlin or curl noise, direct or baked, at most one ground plane, every integrator;
+//! scenes with a wind or a ground stepped by symplectic Euler) and refuse anything else with a
+//! panic naming it.
 
 use std::ops::{Add, Sub};
 

@@ -18,7 +18,8 @@
 //!   the ground), and the noise scenes call the engine's own noise functions, so the floor
 //!   pays for the noise itself and leaves out only what Mote adds around it. Mote's ratio to
 //!   the staged floor is the cost of its generality at the same number of passes; to the
-//!   fused floor, that plus the cost of staging;
+//!   fused floor, that plus the cost of staging (the fused floor is usually the lower one; in
+//!   the baked-grid scenes the staged floor's narrower passes keep more of the grid in cache);
 //! - the **interpreter** ([`Baseline`], the record's `baseline_*` and `ratio`): a generic
 //!   per-particle loop calling the engine's kernels through its compiled effect parameters,
 //!   kept as a cross-check of the kernels' cost. It is slower than Mote (it dispatches per
