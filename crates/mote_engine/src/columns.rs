@@ -11,6 +11,7 @@
 //! vectorisation, and a run is scanned whole in the common case (nothing found) anyway.
 
 use bytemuck::Pod;
+use wide::f32x4;
 
 /// The numbers of a column of `Pod` components, as one flat slice of `T` (`f32` for the
 /// `Vec3` and `f32` components, `f64` for [`Age`](crate::Age)).
@@ -49,6 +50,66 @@ pub fn any_not_positive_finite(values: &[f32]) -> bool {
         .iter()
         .fold(0u32, |acc, &v| acc | u32::from(!(v > 0.0 && v <= f32::MAX)))
         != 0
+}
+
+/// Numbers per group of [`LANES`] particles' `Vec3`s.
+pub const GROUP: usize = 12;
+/// Particles per group: four `Vec3`s are twelve numbers, three 4-lane registers
+/// ([`Group`]), so a kernel over groups is SIMD without shuffles inside the arithmetic.
+pub const LANES: usize = 4;
+
+/// Four particles' `Vec3`s (or a per-particle number spread over them) as three registers of
+/// four lanes: `[x0 y0 z0 x1] [y1 z1 x2 y2] [z2 x3 y3 z3]`. Lane-wise arithmetic on groups is
+/// the same IEEE arithmetic as on the `Vec3`s, lane by lane (bit for bit).
+pub type Group = [f32x4; 3];
+
+/// The group of the twelve numbers `s[..12]`.
+#[must_use]
+#[inline(always)]
+pub fn load(s: &[f32]) -> Group {
+    let lane = |i: usize| f32x4::new([s[i], s[i + 1], s[i + 2], s[i + 3]]);
+    [lane(0), lane(4), lane(8)]
+}
+
+/// Writes a group into `s[..12]`.
+#[inline(always)]
+pub fn store(g: Group, s: &mut [f32]) {
+    for (k, lane) in g.iter().enumerate() {
+        s[4 * k..4 * k + 4].copy_from_slice(&lane.to_array());
+    }
+}
+
+/// A per-particle number of four particles spread over their `Vec3` lanes:
+/// `[s0 s0 s0 s1] [s1 s1 s2 s2] [s2 s3 s3 s3]`.
+#[must_use]
+#[inline(always)]
+pub fn spread(s: &[f32]) -> Group {
+    let (a, b, c, d) = (s[0], s[1], s[2], s[3]);
+    [
+        f32x4::new([a, a, a, b]),
+        f32x4::new([b, b, c, c]),
+        f32x4::new([c, d, d, d]),
+    ]
+}
+
+/// A vector repeated for four particles: `[x y z x] [y z x y] [z x y z]`.
+#[must_use]
+#[inline(always)]
+pub fn tile(v: glam::Vec3) -> Group {
+    let [x, y, z] = v.to_array();
+    [
+        f32x4::new([x, y, z, x]),
+        f32x4::new([y, z, x, y]),
+        f32x4::new([z, x, y, z]),
+    ]
+}
+
+/// How many particles of `n` the grouped part of a kernel takes (a multiple of [`LANES`]);
+/// the rest go through the kernel's per-particle form.
+#[must_use]
+#[inline]
+pub fn grouped(n: usize) -> usize {
+    n - n % LANES
 }
 
 #[cfg(test)]

@@ -473,8 +473,11 @@ pub fn collide_particles(
                         let shapes::Shape::Plane(plane) = &only.shape else {
                             unreachable!("planes_only holds planes")
                         };
+                        // The plane in locals: one dot product and compare per particle
+                        // (`signed_distance`, the same arithmetic).
+                        let (n, offset) = (plane.normal, plane.offset);
                         for (i, x) in run.clone().zip(&mut xs[run]) {
-                            if plane.signed_distance(x.0) < 0.0 {
+                            if n.dot(x.0) - offset < 0.0 {
                                 resolve(x, i);
                             }
                         }

@@ -47,6 +47,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::columns::{GROUP, LANES, flat, flat_mut, grouped, load, spread, store, tile};
 use crate::components::{CrossSection, EffectId, Force, Mass, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::integrate::IntegrationPasses;
@@ -207,7 +208,24 @@ impl LinearForces {
     ) {
         let (g, d, dw) = (self.gravity, self.drag, self.drag_wind);
         if self.stiffness == 0.0 && self.damping == 0.0 && self.stiffness_anchor == Vec3::ZERO {
-            for (((f, v), m), s) in f.iter_mut().zip(v).zip(m).zip(s) {
+            // `m g + s (D w - D v)`, lane by lane as `Vec3` computes it (bit for bit), four
+            // particles at a time so that it vectorises.
+            let n = grouped(m.len());
+            let (gt, dwt) = (tile(g), tile(dw));
+            let fs = flat_mut::<_, f32>(&mut f[..n]).chunks_exact_mut(GROUP);
+            let vs = flat::<_, f32>(&v[..n]).chunks_exact(GROUP);
+            let ms = flat::<_, f32>(&m[..n]).chunks_exact(LANES);
+            let ss = flat::<_, f32>(&s[..n]).chunks_exact(LANES);
+            let d4 = wide::f32x4::splat(d);
+            for (((f, v), m), s) in fs.zip(vs).zip(ms).zip(ss) {
+                let (mut fg, vg, mg, sg) = (load(f), load(v), spread(m), spread(s));
+                for k in 0..3 {
+                    fg[k] += mg[k] * gt[k] + sg[k] * (dwt[k] - d4 * vg[k]);
+                }
+                store(fg, f);
+            }
+            let rest = f[n..].iter_mut().zip(&v[n..]).zip(&m[n..]).zip(&s[n..]);
+            for (((f, v), m), s) in rest {
                 f.0 += gravity_force(g, m.0) + s.0 * (dw - d * v.0);
             }
         } else {

@@ -13,6 +13,7 @@ use super::{
     LastStep, SolveScratch, compensated_add, forward_euler, staggered_symplectic_euler,
     symplectic_euler,
 };
+use crate::columns::{GROUP, LANES, flat, flat_mut, grouped, load, spread, store};
 use crate::components::{
     CrossSection, EffectId, Force, Mass, ParticleId, Position, PreviousPosition, Velocity,
 };
@@ -455,10 +456,7 @@ pub fn integrate_plain_particles(
                 let (f, m) = (&fs[run.clone()], &ms[run]);
                 match p.scheme {
                     Scheme::Explicit(ExplicitMethod::SymplecticEuler) => {
-                        for ((((x, x0), v), f), m) in x.iter_mut().zip(x0).zip(v).zip(f).zip(m) {
-                            x0.0 = x.0;
-                            (x.0, v.0) = symplectic_euler(x.0, v.0, f.0 / m.0, dt);
-                        }
+                        symplectic_euler_run(x, x0, v, f, m, dt);
                     }
                     Scheme::Explicit(ExplicitMethod::ForwardEuler) => {
                         for ((((x, x0), v), f), m) in x.iter_mut().zip(x0).zip(v).zip(f).zip(m) {
@@ -472,6 +470,44 @@ pub fn integrate_plain_particles(
             });
         });
     });
+}
+
+/// Symplectic Euler over one run's columns: `x0 = x`, `v += dt (F / m)`, `x += dt v`, the same
+/// operations in the same order as [`symplectic_euler`] (bit for bit), four particles (twelve
+/// numbers) at a time so that they vectorise.
+fn symplectic_euler_run(
+    x: &mut [Position],
+    x0: &mut [PreviousPosition],
+    v: &mut [Velocity],
+    f: &[Force],
+    m: &[Mass],
+    dt: f32,
+) {
+    let g = grouped(m.len());
+    let (x, xr) = x.split_at_mut(g);
+    let (x0, x0r) = x0.split_at_mut(g);
+    let (v, vr) = v.split_at_mut(g);
+    let ((f, fr), (m, mr)) = (f.split_at(g), m.split_at(g));
+    let xs = flat_mut::<_, f32>(x).chunks_exact_mut(GROUP);
+    let x0s = flat_mut::<_, f32>(x0).chunks_exact_mut(GROUP);
+    let vs = flat_mut::<_, f32>(v).chunks_exact_mut(GROUP);
+    let fs = flat::<_, f32>(f).chunks_exact(GROUP);
+    let ms = flat::<_, f32>(m).chunks_exact(LANES);
+    let dt4 = wide::f32x4::splat(dt);
+    for ((((x, x0), v), f), m) in xs.zip(x0s).zip(vs).zip(fs).zip(ms) {
+        let (mut xg, mut vg, fg, mg) = (load(x), load(v), load(f), spread(m));
+        x0.copy_from_slice(x);
+        for k in 0..3 {
+            vg[k] += dt4 * (fg[k] / mg[k]);
+            xg[k] += dt4 * vg[k];
+        }
+        store(xg, x);
+        store(vg, v);
+    }
+    for ((((x, x0), v), f), m) in xr.iter_mut().zip(x0r).zip(vr).zip(fr).zip(mr) {
+        x0.0 = x.0;
+        (x.0, v.0) = symplectic_euler(x.0, v.0, f.0 / m.0, dt);
+    }
 }
 
 /// Emit stage, after the effect table is synced: gives the solve state ([`SolveScratch`],
