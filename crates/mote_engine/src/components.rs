@@ -108,7 +108,7 @@ pub struct Force(pub Vec3);
 pub struct Age(pub f64);
 
 /// Lifetime in seconds (s): the lifecycle stage despawns the particle on the step at which
-/// `age >= lifetime` (with [`TIME_SLACK`](crate::emit::TIME_SLACK) for the round-off of the
+/// `age >= lifetime` (with [`TIME_SLACK`](crate::clock::TIME_SLACK) for the round-off of the
 /// age's sum). A lifetime that is not > 0 (NaN included) is invalid state.
 #[derive(Component, Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Pod, Zeroable)]
 #[repr(transparent)]

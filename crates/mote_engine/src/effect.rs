@@ -10,6 +10,7 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub use crate::clock::{DEFAULT_DT, MAX_DT, MIN_DT};
 use crate::budget::Budget;
 use crate::collide::{ColliderSet, ColliderSettings, CollisionSettings, compile_colliders};
 use crate::components::EffectId;
@@ -21,12 +22,6 @@ use crate::integrate::{
 };
 use crate::validate::{ValidationErrors, Validator};
 
-/// Default fixed step of an effect (s): 1/60.
-pub const DEFAULT_DT: f64 = 1.0 / 60.0;
-/// Smallest fixed step accepted (s).
-pub const MIN_DT: f64 = 1e-6;
-/// Largest fixed step accepted (s).
-pub const MAX_DT: f64 = 10.0;
 /// Default capacity of an effect (particles).
 pub const DEFAULT_CAPACITY: u32 = 100_000;
 

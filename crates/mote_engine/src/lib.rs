@@ -19,6 +19,7 @@
 //! [`Simulation::advance`] for a game loop, [`Simulation::run_stage`] for tests.
 
 pub mod bounds;
+pub mod clock;
 pub mod budget;
 pub mod collide;
 pub mod columns;
@@ -28,9 +29,11 @@ pub mod emit;
 pub mod fields;
 pub mod forces;
 pub mod integrate;
+pub mod lattice;
 pub mod lifecycle;
 pub mod math;
 pub mod parallel;
+pub mod plan;
 #[cfg(feature = "bevy_app")]
 pub mod plugin;
 pub mod schedule;

@@ -29,7 +29,7 @@ impl Default for MotePlugin {
     fn default() -> Self {
         Self {
             schedule: FixedUpdate.intern(),
-            dt: crate::effect::DEFAULT_DT,
+            dt: crate::clock::DEFAULT_DT,
         }
     }
 }

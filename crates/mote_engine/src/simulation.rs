@@ -6,6 +6,7 @@ use bevy_ecs::schedule::{
 };
 use bevy_ecs::system::ScheduleSystem;
 
+pub use crate::clock::SimClock;
 use crate::components::EffectId;
 use crate::effect::{EffectSettings, EffectStats, EffectTable, Stability, spawn_effect};
 use crate::emit::ParticleIdAllocator;
@@ -23,32 +24,11 @@ pub fn advance_clock(world: &mut World) {
 }
 use crate::validate::ValidationErrors;
 
-/// The fixed-step clock, read by the stage systems.
-#[derive(Resource, Clone, Copy, Debug, PartialEq)]
-pub struct SimClock {
-    /// Fixed step (s), > 0.
-    pub dt: f64,
-    /// Simulated time at the start of the current step (s).
-    pub time: f64,
-    /// Steps completed.
-    pub step: u64,
-}
-
-impl Default for SimClock {
-    fn default() -> Self {
-        Self {
-            dt: crate::effect::DEFAULT_DT,
-            time: 0.0,
-            step: 0,
-        }
-    }
-}
-
 /// Parameters of the fixed-step loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepConfig {
-    /// Fixed step `dt` (s), in [1e-6, 10] ([`MIN_DT`](crate::effect::MIN_DT),
-    /// [`MAX_DT`](crate::effect::MAX_DT)). Default 1/60.
+    /// Fixed step `dt` (s), in [1e-6, 10] ([`MIN_DT`](crate::clock::MIN_DT),
+    /// [`MAX_DT`](crate::clock::MAX_DT)). Default 1/60.
     pub dt: f64,
     /// Most steps one [`Simulation::advance`] call runs (no spiral of death): frame time beyond
     /// `max_steps_per_frame * dt` is dropped and reported. Default 8.
@@ -58,7 +38,7 @@ pub struct StepConfig {
 impl Default for StepConfig {
     fn default() -> Self {
         Self {
-            dt: crate::effect::DEFAULT_DT,
+            dt: crate::clock::DEFAULT_DT,
             max_steps_per_frame: 8,
         }
     }
@@ -67,8 +47,8 @@ impl Default for StepConfig {
 /// A rejected time value.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum StepError {
-    /// The fixed step must lie in [`MIN_DT`](crate::effect::MIN_DT),
-    /// [`MAX_DT`](crate::effect::MAX_DT)] (1e-6 to 10 s), the range effects are valid in.
+    /// The fixed step must lie in [`MIN_DT`](crate::clock::MIN_DT),
+    /// [`MAX_DT`](crate::clock::MAX_DT)] (1e-6 to 10 s), the range effects are valid in.
     #[error("time step dt must lie in [1e-6, 10] s (got {0})")]
     InvalidDt(f64),
     /// A frame time must be finite and >= 0.
@@ -287,7 +267,7 @@ impl Simulation {
 }
 
 pub(crate) fn validate_config(config: &StepConfig) -> Result<(), StepError> {
-    if !(crate::effect::MIN_DT..=crate::effect::MAX_DT).contains(&config.dt) {
+    if !(crate::clock::MIN_DT..=crate::clock::MAX_DT).contains(&config.dt) {
         return Err(StepError::InvalidDt(config.dt));
     }
     if config.max_steps_per_frame == 0 {

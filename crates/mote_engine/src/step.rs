@@ -24,7 +24,7 @@ use crate::effect::EffectTable;
 use crate::forces::{SpringNetwork, SpringNode};
 use crate::integrate::{EffectPass, IntegrationPasses, StiffnessRates, Substeps};
 use crate::schedule::{ActiveStages, MoteSystems};
-use crate::simulation::SimClock;
+use crate::clock::SimClock;
 
 /// Most force passes in one substep: a guard against a system that keeps an effect iterating
 /// (the integrate stage itself stops at each effect's iteration cap).
@@ -80,7 +80,7 @@ pub fn effect_stability(
 ) -> Option<crate::effect::Stability> {
     let dt = world
         .get_resource::<SimClock>()
-        .map_or(crate::effect::DEFAULT_DT, |c| c.dt);
+        .map_or(crate::clock::DEFAULT_DT, |c| c.dt);
     let own = {
         let mut q = world.query::<(&crate::effect::Effect, &EffectId)>();
         q.iter(world)

@@ -69,7 +69,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{Age, EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
-use crate::integrate::IntegrationPasses;
+use crate::plan::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::validate::Validator;
 
@@ -206,7 +206,7 @@ impl CollisionSettings {
     }
 
     /// Collision steps per step of `dt` (s): `ceil(dt / dt_collision)` (1 without one), at
-    /// most [`Substeps::MAX`](crate::Substeps::MAX).
+    /// most [`Substeps::MAX`](crate::plan::MAX_SUBSTEPS).
     #[must_use]
     pub fn collision_steps(&self, dt: f64) -> u32 {
         match self.dt_collision {
@@ -214,9 +214,9 @@ impl CollisionSettings {
                 // A relative 1e-9 of slack: 1/60 over 1/240 is 4 collision steps, not 5.
                 let n = (dt / d * (1.0 - 1e-9)).ceil();
                 if n.is_finite() {
-                    (n as u32).clamp(1, crate::Substeps::MAX)
+                    (n as u32).clamp(1, crate::plan::MAX_SUBSTEPS)
                 } else {
-                    crate::Substeps::MAX
+                    crate::plan::MAX_SUBSTEPS
                 }
             }
             _ => 1,

@@ -253,7 +253,7 @@ impl HeightfieldSettings {
                 octaves,
                 seed,
             } => {
-                let fbm = Fbm::<crate::fields::perlin::LatticePerlin>::new(*seed)
+                let fbm = Fbm::<crate::lattice::LatticePerlin>::new(*seed)
                     .set_octaves(*octaves as usize)
                     .set_frequency(f64::from(*frequency));
                 let amplitude = f64::from(*amplitude);

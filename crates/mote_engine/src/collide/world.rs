@@ -26,8 +26,8 @@ use super::response::OnHit;
 use super::set::{ColliderId, ColliderSet, CompiledCollider};
 use super::shapes::Shape;
 use crate::components::EffectId;
-use crate::integrate::IntegrationPasses;
-use crate::simulation::SimClock;
+use crate::plan::IntegrationPasses;
+use crate::clock::SimClock;
 
 /// How a collider entity moves.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

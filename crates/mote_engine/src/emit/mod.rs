@@ -29,13 +29,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{EffectId, ParticleBundle, ParticleId};
 use crate::effect::{Effect, EffectTable};
-use crate::simulation::SimClock;
+use crate::clock::SimClock;
 use crate::validate::Validator;
 
-/// Slack for sums of time steps (s, or particles for the rate accumulator): values within it of
-/// a whole step count as reached, so round-off in `t = dt + dt + ...` never moves an event by a
-/// step.
-pub const TIME_SLACK: f64 = 1e-9;
+pub use crate::clock::TIME_SLACK;
 
 /// Most particles per second an emitter may ask for.
 pub const MAX_RATE: f64 = 1e9;

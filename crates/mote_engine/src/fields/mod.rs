@@ -52,9 +52,9 @@ use crate::collide::ColliderSettings;
 use crate::components::{CrossSection, EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
-use crate::integrate::{IntegrationPasses, PassStatus};
+use crate::plan::{IntegrationPasses, PassStatus};
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
-use crate::simulation::SimClock;
+use crate::clock::SimClock;
 use crate::validate::Validator;
 
 /// One term of a velocity field.
@@ -284,7 +284,7 @@ impl CompiledField {
         let Some(every) = grid.settings().refresh else {
             return false;
         };
-        if !self.terms_vary() || t - self.baked_at < every - crate::emit::TIME_SLACK {
+        if !self.terms_vary() || t - self.baked_at < every - crate::clock::TIME_SLACK {
             return false;
         }
         let mut grid = self.baked.take().expect("checked above");

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::mutual::{MutualGravityMethod, mutual_gravity_forces};
 use crate::components::{EffectId, Force, Mass, ParticleId, Position};
 use crate::effect::EffectTable;
-use crate::integrate::IntegrationPasses;
+use crate::plan::IntegrationPasses;
 use crate::validate::Validator;
 
 /// Gravity between every pair of an effect's particles:

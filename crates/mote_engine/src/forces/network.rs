@@ -437,7 +437,7 @@ pub type SpringScratch = (Vec<Vec3>, Vec<Vec3>, Vec<bool>, Vec<Vec3>);
 pub fn accumulate_spring_forces(
     networks: Query<(&SpringNetwork, &EffectId)>,
     mut nodes: Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
-    passes: Res<crate::integrate::IntegrationPasses>,
+    passes: Res<crate::plan::IntegrationPasses>,
     condemned: Option<Res<crate::lifecycle::Condemned>>,
     mut scratch: Local<SpringScratch>,
 ) {

@@ -14,7 +14,7 @@ use super::spring::SpringDamping;
 use crate::components::{EffectId, ParticleBundle, Position};
 use crate::effect::EffectTable;
 use crate::emit::ParticleIdAllocator;
-use crate::simulation::SimClock;
+use crate::clock::SimClock;
 use crate::validate::Validator;
 
 /// How a pin moves: its point at time `t` is `base + offset(t)`.

@@ -53,7 +53,7 @@ pub mod compensated;
 mod euler;
 pub mod limits;
 pub mod newmark;
-pub mod passes;
+
 pub mod scheme;
 pub mod solve;
 mod staggered;
@@ -61,7 +61,7 @@ mod staggered;
 pub use compensated::compensated_add;
 pub use euler::{forward_euler, symplectic_euler, symplectic_euler_position_first};
 pub use limits::{Limit, StepLimits, StiffnessRates};
-pub use passes::{EffectPass, IntegrationPasses, PassStatus};
+pub use crate::plan::{EffectPass, IntegrationPasses, PassStatus};
 pub use scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 pub use solve::{
     CgReport, NetworkSolve, PassTallies, admit_solve_state, conjugate_gradient,
@@ -301,7 +301,7 @@ impl Default for Substeps {
 
 impl Substeps {
     /// Largest number of substeps accepted.
-    pub const MAX: u32 = 10_000;
+    pub const MAX: u32 = crate::plan::MAX_SUBSTEPS;
 
     /// Checks the values.
     pub fn validate(&self, v: &mut Validator) {

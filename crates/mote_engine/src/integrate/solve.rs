@@ -6,7 +6,7 @@ use std::sync::Mutex;
 use bevy_ecs::prelude::*;
 use glam::{DMat3, DVec3, Vec3};
 
-use super::passes::{IntegrationPasses, PassStatus};
+use crate::plan::{IntegrationPasses, PassStatus};
 use super::scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 use super::staggered::kick_length;
 use super::{

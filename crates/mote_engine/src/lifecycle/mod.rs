@@ -25,7 +25,7 @@ use crate::columns::{any_non_finite, any_not_positive_finite, flat, flat_mut};
 use crate::components::{Age, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
-use crate::simulation::SimClock;
+use crate::clock::SimClock;
 
 /// Particles removed because their effect was gone.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -83,7 +83,7 @@ impl LifecycleScratch {
         // its particles leaves (expired, or a number that is not finite, a mass not > 0; a
         // lifetime not > 0 or NaN fails `age + slack < lifetime`); only then is the run walked
         // particle by particle.
-        let slack = crate::emit::TIME_SLACK;
+        let slack = crate::clock::TIME_SLACK;
         let leaving = flat_mut::<Age, f64>(ages)
             .iter_mut()
             .zip(flat::<Lifetime, f32>(lives))

@@ -2,6 +2,10 @@
 
 use bevy_ecs::prelude::*;
 
+/// Most substeps of one step, for the integrator's substeps and fixed collision time
+/// stepping alike.
+pub const MAX_SUBSTEPS: u32 = 10_000;
+
 /// Where one effect stands in the current substep.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum PassStatus {
