@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 /// what is left out ([`PreviousPosition`] at `x`, no [`Force`], [`Age`] 0, infinite
 /// [`Lifetime`], [`CrossSection`] 1) and a fresh [`ParticleId`]; it is counted as spawned
 /// ([`crate::lifecycle::census`]). The integrate stage's solve state
-/// ([`SolveScratch`](crate::integrate::SolveScratch), [`LastStep`](crate::integrate::LastStep))
+/// ([`SolveScratch`](crate::components::SolveScratch), [`LastStep`](crate::components::LastStep))
 /// is added only to particles whose effect needs it (implicit, predictor, staggered or
 /// compensated methods, substeps): see [`crate::integrate::needs_solve_state`]. Entities with a `Position` but no `EffectId` (an attractor's
 /// anchor, a pin's target) carry the same components but are no particle of any effect.
@@ -135,7 +135,7 @@ pub struct ParticleId(pub u64);
 
 impl ParticleId {
     /// The id of a particle spawned without one: replaced from the
-    /// [`ParticleIdAllocator`](crate::emit::ParticleIdAllocator) when the particle is admitted
+    /// [`ParticleIdAllocator`](crate::components::ParticleIdAllocator) when the particle is admitted
     /// ([`crate::lifecycle::census`]).
     pub const UNASSIGNED: Self = Self(u64::MAX);
 }
@@ -229,3 +229,57 @@ impl ParticleBundle {
         }
     }
 }
+
+/// World-wide counter of particle ids, in emission order.
+#[derive(Resource, Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct ParticleIdAllocator {
+    next: u64,
+}
+
+impl ParticleIdAllocator {
+    /// The id the next spawned particle will get.
+    #[must_use]
+    pub fn peek(&self) -> u64 {
+        self.next
+    }
+
+    /// Takes the next id.
+    pub fn allocate(&mut self) -> ParticleId {
+        let id = ParticleId(self.next);
+        self.next += 1;
+        id
+    }
+}
+
+/// Per-particle state of the integrate stage's solves: the start velocity and acceleration of
+/// the current (sub)step and the current estimate of the solved acceleration. Meaningful only
+/// inside a step.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolveScratch {
+    /// `v(n)` (m/s).
+    pub v0: Vec3,
+    /// `a(n) = F(x(n), v(n)) / m` (m/s^2).
+    pub a0: Vec3,
+    /// Current estimate of the unknown `a` (m/s^2).
+    pub a: Vec3,
+    /// Newton iterations done this (sub)step; [`SolveScratch::DONE`] once finished.
+    pub iteration: u32,
+    /// Position at the start of the whole step (m), kept across substeps.
+    pub x_step: Vec3,
+    /// Rounding error of the position updates not yet added (m), kept across steps by
+    /// [compensated](crate::integrate::compensated) effects; zero otherwise.
+    pub carry_x: Vec3,
+    /// Rounding error of the velocity updates not yet added (m/s), as `carry_x`.
+    pub carry_v: Vec3,
+}
+
+impl SolveScratch {
+    /// `iteration` of a particle whose step is finished.
+    pub const DONE: u32 = u32::MAX;
+}
+
+/// The length of the particle's previous (sub)step (s), for the staggered methods' kick
+/// `(t(n+1) - t(n-1)) / 2`; 0 before its first staggered step (which then kicks by half a
+/// step).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct LastStep(pub f32);

@@ -10,8 +10,8 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use crate::clock::{DEFAULT_DT, MAX_DT, MIN_DT};
 use crate::budget::Budget;
+pub use crate::clock::{DEFAULT_DT, MAX_DT, MIN_DT};
 use crate::collide::{ColliderSet, ColliderSettings, CollisionSettings, compile_colliders};
 use crate::components::EffectId;
 use crate::emit::EmitterSettings;

@@ -19,8 +19,8 @@
 //! [`Simulation::advance`] for a game loop, [`Simulation::run_stage`] for tests.
 
 pub mod bounds;
-pub mod clock;
 pub mod budget;
+pub mod clock;
 pub mod collide;
 pub mod columns;
 pub mod components;

@@ -113,3 +113,9 @@ impl IntegrationPasses {
         }
     }
 }
+
+/// Particles a stage found unusable and left alone (spring-network nodes whose state would
+/// poison their network's solve, [`crate::bounds::coupled_state_is_usable`]): the lifecycle
+/// stage removes them, counted as invalid.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Condemned(pub bevy_ecs::entity::EntityHashSet);

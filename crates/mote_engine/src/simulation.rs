@@ -8,8 +8,8 @@ use bevy_ecs::system::ScheduleSystem;
 
 pub use crate::clock::SimClock;
 use crate::components::EffectId;
+use crate::components::ParticleIdAllocator;
 use crate::effect::{EffectSettings, EffectStats, EffectTable, Stability, spawn_effect};
-use crate::emit::ParticleIdAllocator;
 use crate::integrate::{IntegrationPasses, PassTallies};
 use crate::lifecycle::OrphanCount;
 use crate::parallel::{Parallelism, init_compute_pool};
@@ -286,7 +286,7 @@ pub fn install_resources(world: &mut World) {
     world.init_resource::<Parallelism>();
     world.init_resource::<ActiveStages>();
     world.init_resource::<OrphanCount>();
-    world.init_resource::<crate::lifecycle::Condemned>();
+    world.init_resource::<crate::plan::Condemned>();
     world.init_resource::<crate::forces::InvalidAttractors>();
     world.init_resource::<IntegrationPasses>();
     world.init_resource::<crate::collide::WorldColliders>();

@@ -19,12 +19,12 @@
 
 use bevy_ecs::prelude::*;
 
+use crate::clock::SimClock;
 use crate::components::{CrossSection, EffectId, Mass};
 use crate::effect::EffectTable;
 use crate::forces::{SpringNetwork, SpringNode};
 use crate::integrate::{EffectPass, IntegrationPasses, StiffnessRates, Substeps};
 use crate::schedule::{ActiveStages, MoteSystems};
-use crate::clock::SimClock;
 
 /// Most force passes in one substep: a guard against a system that keeps an effect iterating
 /// (the integrate stage itself stops at each effect's iteration cap).

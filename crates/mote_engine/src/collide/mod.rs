@@ -69,8 +69,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{Age, EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
-use crate::plan::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
+use crate::plan::IntegrationPasses;
 use crate::validate::Validator;
 
 /// A collider of an effect, as written in presets.

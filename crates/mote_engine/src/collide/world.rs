@@ -25,9 +25,9 @@ use super::Material;
 use super::response::OnHit;
 use super::set::{ColliderId, ColliderSet, CompiledCollider};
 use super::shapes::Shape;
+use crate::clock::SimClock;
 use crate::components::EffectId;
 use crate::plan::IntegrationPasses;
-use crate::clock::SimClock;
 
 /// How a collider entity moves.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -27,12 +27,13 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg32;
 use serde::{Deserialize, Serialize};
 
-use crate::components::{EffectId, ParticleBundle, ParticleId};
-use crate::effect::{Effect, EffectTable};
 use crate::clock::SimClock;
+use crate::components::{EffectId, ParticleBundle};
+use crate::effect::{Effect, EffectTable};
 use crate::validate::Validator;
 
 pub use crate::clock::TIME_SLACK;
+pub use crate::components::ParticleIdAllocator;
 
 /// Most particles per second an emitter may ask for.
 pub const MAX_RATE: f64 = 1e9;
@@ -262,27 +263,6 @@ fn stream_seed(seed: u64, index: u32) -> u64 {
     z ^ (z >> 31)
 }
 
-/// World-wide counter of particle ids, in emission order.
-#[derive(Resource, Clone, Copy, Debug, Default, Serialize, Deserialize)]
-pub struct ParticleIdAllocator {
-    next: u64,
-}
-
-impl ParticleIdAllocator {
-    /// The id the next spawned particle will get.
-    #[must_use]
-    pub fn peek(&self) -> u64 {
-        self.next
-    }
-
-    /// Takes the next id.
-    pub fn allocate(&mut self) -> ParticleId {
-        let id = ParticleId(self.next);
-        self.next += 1;
-        id
-    }
-}
-
 /// Keeps emitter entities in step with their effect's settings: on a change (spawn or hot
 /// reload) existing emitters take the new settings by index, keeping their state; new ones are
 /// spawned and surplus ones despawned. Emitters of a despawned effect are despawned.
@@ -401,8 +381,8 @@ pub fn emit_particles(
             if solve_state {
                 solving.push((
                     particle,
-                    crate::integrate::SolveScratch::default(),
-                    crate::integrate::LastStep::default(),
+                    crate::components::SolveScratch::default(),
+                    crate::components::LastStep::default(),
                 ));
             } else {
                 batch.push(particle);

@@ -48,13 +48,13 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::clock::SimClock;
 use crate::collide::ColliderSettings;
 use crate::components::{CrossSection, EffectId, Force, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::forces::drag_force;
-use crate::plan::{IntegrationPasses, PassStatus};
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
-use crate::clock::SimClock;
+use crate::plan::{IntegrationPasses, PassStatus};
 use crate::validate::Validator;
 
 /// One term of a velocity field.

@@ -50,8 +50,8 @@ use serde::{Deserialize, Serialize};
 use crate::columns::{GROUP, LANES, flat, flat_mut, grouped, load, spread, store, tile};
 use crate::components::{CrossSection, EffectId, Force, Mass, Position, Velocity};
 use crate::effect::EffectTable;
-use crate::plan::IntegrationPasses;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
+use crate::plan::IntegrationPasses;
 use crate::validate::Validator;
 
 /// One force of an effect, as written in presets.

@@ -321,7 +321,7 @@ impl SpringNetwork {
 /// Marks a particle as node `index` of the network on entity `network`. The integrate stage
 /// moves such particles with their network (coupled solves), not one by one.
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
-#[require(crate::integrate::SolveScratch, crate::integrate::LastStep)]
+#[require(crate::components::SolveScratch, crate::components::LastStep)]
 pub struct SpringNode {
     /// The entity holding the [`SpringNetwork`].
     pub network: Entity,
@@ -438,7 +438,7 @@ pub fn accumulate_spring_forces(
     networks: Query<(&SpringNetwork, &EffectId)>,
     mut nodes: Query<(&Position, &Velocity, &mut Force), With<SpringNode>>,
     passes: Res<crate::plan::IntegrationPasses>,
-    condemned: Option<Res<crate::lifecycle::Condemned>>,
+    condemned: Option<Res<crate::plan::Condemned>>,
     mut scratch: Local<SpringScratch>,
 ) {
     let (x, v, present, f) = &mut *scratch;

@@ -58,10 +58,11 @@ pub mod scheme;
 pub mod solve;
 mod staggered;
 
+pub use crate::components::{LastStep, SolveScratch};
+pub use crate::plan::{EffectPass, IntegrationPasses, PassStatus};
 pub use compensated::compensated_add;
 pub use euler::{forward_euler, symplectic_euler, symplectic_euler_position_first};
 pub use limits::{Limit, StepLimits, StiffnessRates};
-pub use crate::plan::{EffectPass, IntegrationPasses, PassStatus};
 pub use scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 pub use solve::{
     CgReport, NetworkSolve, PassTallies, admit_solve_state, conjugate_gradient,
@@ -70,8 +71,6 @@ pub use solve::{
 };
 pub use staggered::{kick_length, staggered_symplectic_euler, synchronized_velocity};
 
-use bevy_ecs::prelude::*;
-use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 #[allow(unused_imports)]
@@ -361,36 +360,3 @@ pub fn needs_solve_state(
     );
     !plain || compensated || substeps != Substeps::Fixed(1) || collision_steps
 }
-
-/// Per-particle state of the integrate stage's solves: the start velocity and acceleration of
-/// the current (sub)step and the current estimate of the solved acceleration. Meaningful only
-/// inside a step.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
-pub struct SolveScratch {
-    /// `v(n)` (m/s).
-    pub v0: Vec3,
-    /// `a(n) = F(x(n), v(n)) / m` (m/s^2).
-    pub a0: Vec3,
-    /// Current estimate of the unknown `a` (m/s^2).
-    pub a: Vec3,
-    /// Newton iterations done this (sub)step; [`SolveScratch::DONE`] once finished.
-    pub iteration: u32,
-    /// Position at the start of the whole step (m), kept across substeps.
-    pub x_step: Vec3,
-    /// Rounding error of the position updates not yet added (m), kept across steps by
-    /// [compensated](compensated) effects; zero otherwise.
-    pub carry_x: Vec3,
-    /// Rounding error of the velocity updates not yet added (m/s), as `carry_x`.
-    pub carry_v: Vec3,
-}
-
-impl SolveScratch {
-    /// `iteration` of a particle whose step is finished.
-    pub const DONE: u32 = u32::MAX;
-}
-
-/// The length of the particle's previous (sub)step (s), for the staggered methods' kick
-/// `(t(n+1) - t(n-1)) / 2`; 0 before its first staggered step (which then kicks by half a
-/// step).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
-pub struct LastStep(pub f32);

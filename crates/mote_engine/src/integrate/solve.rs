@@ -6,7 +6,6 @@ use std::sync::Mutex;
 use bevy_ecs::prelude::*;
 use glam::{DMat3, DVec3, Vec3};
 
-use crate::plan::{IntegrationPasses, PassStatus};
 use super::scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 use super::staggered::kick_length;
 use super::{
@@ -20,6 +19,7 @@ use crate::components::{
 use crate::effect::{EffectParams, EffectTable};
 use crate::forces::{SpringNetwork, SpringNode};
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
+use crate::plan::{IntegrationPasses, PassStatus};
 
 /// What one pass found for one effect.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -891,7 +891,7 @@ pub fn integrate_spring_networks(
     table: Res<EffectTable>,
     passes: Res<IntegrationPasses>,
     mut tallies: ResMut<PassTallies>,
-    mut condemned: ResMut<crate::lifecycle::Condemned>,
+    mut condemned: ResMut<crate::plan::Condemned>,
     mut buf: Local<NetworkBuffers>,
 ) {
     for (net, e, mut state) in &mut networks {

@@ -8,7 +8,7 @@
 //! In Mote the [`Velocity`](crate::Velocity) of a particle moved by a staggered method is
 //! `v(n+1/2)`: exactly the average velocity of the last step, `(x(n+1) - x(n)) / dt`, which
 //! the collide stage responds on. The synchronised whole-step velocity is
-//! [`synchronized_velocity`]. [`LastStep`](crate::integrate::LastStep) keeps each particle's
+//! [`synchronized_velocity`]. [`LastStep`](crate::components::LastStep) keeps each particle's
 //! previous step length (0 before its first step, which makes the half kick).
 
 use glam::Vec3;

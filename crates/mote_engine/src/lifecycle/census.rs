@@ -23,10 +23,10 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::world::DeferredWorld;
 
 use super::OrphanCount;
+use crate::components::ParticleIdAllocator;
 use crate::components::{EffectId, ParticleId, Position, PreviousPosition};
+use crate::components::{LastStep, SolveScratch};
 use crate::effect::EffectTable;
-use crate::emit::ParticleIdAllocator;
-use crate::integrate::{LastStep, SolveScratch};
 
 /// Why Mote removes a particle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

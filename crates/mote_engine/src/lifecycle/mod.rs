@@ -21,11 +21,11 @@ pub use census::{Removal, remove_particles};
 use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
 
+use crate::clock::SimClock;
 use crate::columns::{any_non_finite, any_not_positive_finite, flat, flat_mut};
 use crate::components::{Age, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity};
 use crate::effect::EffectTable;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
-use crate::clock::SimClock;
 
 /// Particles removed because their effect was gone.
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -38,11 +38,7 @@ pub fn state_is_valid(x: &Position, v: &Velocity, f: &Force, m: &Mass) -> bool {
     crate::bounds::state_is_finite(x.0, v.0, f.0, m.0)
 }
 
-/// Particles a stage found unusable and left alone (spring-network nodes whose state would
-/// poison their network's solve, [`crate::bounds::coupled_state_is_usable`]): the lifecycle
-/// stage removes them, counted as invalid.
-#[derive(Resource, Clone, Debug, Default)]
-pub struct Condemned(pub bevy_ecs::entity::EntityHashSet);
+pub use crate::plan::Condemned;
 
 /// Why a particle leaves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
