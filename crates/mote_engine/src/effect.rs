@@ -1033,7 +1033,7 @@ pub fn reload_effect(
     };
     // Network nodes are never culled: the live ones must fit the new capacity.
     let nodes = world
-        .query_filtered::<&EffectId, With<crate::forces::SpringNode>>()
+        .query_filtered::<&EffectId, With<crate::network::SpringNode>>()
         .iter(world)
         .filter(|e| **e == effect)
         .count() as u64;

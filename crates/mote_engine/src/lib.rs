@@ -32,6 +32,7 @@ pub mod integrate;
 pub mod lattice;
 pub mod lifecycle;
 pub mod math;
+pub mod network;
 pub mod parallel;
 pub mod plan;
 #[cfg(feature = "bevy_app")]

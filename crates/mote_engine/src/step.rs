@@ -22,8 +22,8 @@ use bevy_ecs::prelude::*;
 use crate::clock::SimClock;
 use crate::components::{CrossSection, EffectId, Mass};
 use crate::effect::EffectTable;
-use crate::forces::{SpringNetwork, SpringNode};
 use crate::integrate::{EffectPass, IntegrationPasses, StiffnessRates, Substeps};
+use crate::network::{SpringNetwork, SpringNode};
 use crate::schedule::{ActiveStages, MoteSystems};
 
 /// Most force passes in one substep: a guard against a system that keeps an effect iterating

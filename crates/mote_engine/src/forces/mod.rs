@@ -24,9 +24,12 @@ pub mod mutual;
 mod network;
 pub mod penalty;
 mod point_gravity;
-mod spring;
 pub mod structures;
 
+pub use crate::network::spring::{
+    SpringDamping, anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
+    pair_spring_jacobian,
+};
 pub use drag::drag_force;
 pub use gravity::gravity_force;
 pub use interact::{
@@ -38,10 +41,6 @@ pub use network::{
     attach_spring_network, attach_spring_network_unchecked, despawn_orphan_networks,
 };
 pub use point_gravity::{PointGravity, point_gravity_force};
-pub use spring::{
-    SpringDamping, anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
-    pair_spring_jacobian,
-};
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;

@@ -10,11 +10,11 @@ use serde::{Deserialize, Serialize};
 use super::network::{
     Anchor, NetworkError, Spring, SpringNetwork, attach_spring_network_unchecked,
 };
-use super::spring::SpringDamping;
 use crate::clock::SimClock;
 use crate::components::ParticleIdAllocator;
 use crate::components::{EffectId, ParticleBundle, Position};
 use crate::effect::EffectTable;
+use crate::network::spring::SpringDamping;
 use crate::validate::Validator;
 
 /// How a pin moves: its point at time `t` is `base + offset(t)`.

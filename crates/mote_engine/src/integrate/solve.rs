@@ -17,7 +17,8 @@ use crate::components::{
     CrossSection, EffectId, Force, Mass, ParticleId, Position, PreviousPosition, Velocity,
 };
 use crate::effect::{EffectParams, EffectTable};
-use crate::forces::{SpringNetwork, SpringNode};
+pub use crate::network::NetworkSolve;
+use crate::network::{SpringNetwork, SpringNode};
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::plan::{IntegrationPasses, PassStatus};
 
@@ -541,19 +542,6 @@ pub fn admit_solve_state(
                 .collect::<Vec<_>>(),
         );
     }
-}
-
-/// Progress of a spring network's solve in the current substep.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
-pub struct NetworkSolve {
-    /// Newton iterations done; `SolveScratch::DONE` once finished.
-    pub iteration: u32,
-    /// Conjugate-gradient iterations of the last linear solve.
-    pub cg_iterations: u32,
-    /// Relative residual of the last linear solve.
-    pub cg_residual: f32,
-    /// Relative Newton residual of the last accepted step.
-    pub residual: f32,
 }
 
 /// Result of [`conjugate_gradient`].

@@ -140,7 +140,7 @@ type CullQuery<'w, 's> = Query<
         Entity,
         &'static ParticleId,
         &'static EffectId,
-        Has<crate::forces::SpringNode>,
+        Has<crate::network::SpringNode>,
     ),
 >;
 
