@@ -60,6 +60,8 @@ impl LifecycleScratch {
     /// expired, and (for an effect that is gone) all of them.
     #[inline]
     #[allow(clippy::too_many_arguments)]
+    // `!(age + slack < lifetime)` on purpose: it is also true for a NaN lifetime or age.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn visit_run(
         &mut self,
         table: &EffectTable,
