@@ -100,7 +100,16 @@ fn reload_to_an_implicit_method_gives_particles_solve_state_and_its_physics() {
     };
     let (mut sim, effect) = sim_with(settings(Integrator::SymplecticEuler), dt);
     let ids: Vec<_> = (0..5)
-        .map(|i| spawn(&mut sim, effect, i, Vec3::ZERO, Vec3::new(1.0 + i as f32, 0.0, 0.0), m))
+        .map(|i| {
+            spawn(
+                &mut sim,
+                effect,
+                i,
+                Vec3::ZERO,
+                Vec3::new(1.0 + i as f32, 0.0, 0.0),
+                m,
+            )
+        })
         .collect();
     let d = dt * f64::from(drag) / f64::from(m);
     for _ in 0..3 {
@@ -132,7 +141,11 @@ fn changed_position_reports_the_games_writes_not_motes_steps() {
     );
     let e = spawn(&mut sim, effect, 0, Vec3::ZERO, Vec3::X, 1.0);
     let changed_tick = |sim: &Simulation| {
-        let ticks = sim.world().entity(e).get_change_ticks::<Position>().unwrap();
+        let ticks = sim
+            .world()
+            .entity(e)
+            .get_change_ticks::<Position>()
+            .unwrap();
         (ticks.changed, sim.world().get::<Position>(e).unwrap().0)
     };
     let (spawned, x0) = changed_tick(&sim);
