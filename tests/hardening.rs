@@ -549,7 +549,7 @@ fn raised_budget_admits_larger_capacity() {
     let default = Budget::default();
     let capacity = default.max_particles + 1;
     assert!(
-        Budget::estimated_bytes(capacity.into()) <= default.max_bytes,
+        Budget::estimated_bytes(capacity.into(), false) <= default.max_bytes,
         "the test's capacity is refused only for its count"
     );
     let settings = EffectSettings {

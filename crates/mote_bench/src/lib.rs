@@ -214,6 +214,7 @@ pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulat
         return steady::simulation(n, parallel, true);
     }
     let settings = scenario.settings(n);
+    let solve_state = settings.needs_solve_state();
     let mut sim = Simulation::new(StepConfig {
         dt: settings.dt,
         max_steps_per_frame: 8,
@@ -223,15 +224,20 @@ pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulat
         .spawn_effect(settings)
         .expect("the fountain preset is valid");
     sim.set_parallel(parallel);
-    let particles = initial_particles(n, 1);
-    sim.world_mut().spawn_batch(
-        particles
-            .into_iter()
-            .enumerate()
-            .map(move |(i, (x, v, m))| {
-                ParticleBundle::new(ParticleId(i as u64), effect, x, v, m, BENCH_LIFETIME)
-            }),
-    );
+    let particles = initial_particles(n, 1)
+        .into_iter()
+        .enumerate()
+        .map(move |(i, (x, v, m))| {
+            ParticleBundle::new(ParticleId(i as u64), effect, x, v, m, BENCH_LIFETIME)
+        });
+    // Particles of an implicit (or staggered, compensated) method are spawned with their solve
+    // state, as the emit stage spawns them: in their final table at once.
+    if solve_state {
+        sim.world_mut()
+            .spawn_batch(particles.map(ParticleBundle::with_solve_state));
+    } else {
+        sim.world_mut().spawn_batch(particles);
+    }
     sim
 }
 

@@ -17,8 +17,10 @@
 //! **Memory estimate.** A particle's components take [`PARTICLE_COMPONENT_BYTES`]; bevy's
 //! tables grow by doubling, so a full table holds up to twice its rows, and each entity has
 //! about 32 B of bookkeeping (its location and id). The estimate per particle is
-//! `2 PARTICLE_COMPONENT_BYTES + 32` ([`PARTICLE_BYTES_ESTIMATE`]); a burst holds its
-//! spawned particles once more while they are being inserted.
+//! `2 PARTICLE_COMPONENT_BYTES + 32` ([`PARTICLE_BYTES_ESTIMATE`]), and twice
+//! [`SOLVE_STATE_BYTES`] more for the particles of an effect whose method needs the solve
+//! state ([`particle_bytes_estimate`]); a burst holds its spawned particles once more while
+//! they are being inserted.
 
 use bevy_ecs::prelude::*;
 
@@ -29,6 +31,23 @@ pub const PARTICLE_COMPONENT_BYTES: u64 =
 /// Estimated resident bytes per particle at capacity: `2 PARTICLE_COMPONENT_BYTES + 32` (see
 /// the [module docs](self)).
 pub const PARTICLE_BYTES_ESTIMATE: u64 = 2 * PARTICLE_COMPONENT_BYTES + 32;
+
+/// Bytes of the integrate stage's solve state ([`SolveScratch`](crate::components::SolveScratch)
+/// and [`LastStep`](crate::components::LastStep)), carried only by the particles of effects
+/// whose method needs it ([`crate::integrate::needs_solve_state`]).
+pub const SOLVE_STATE_BYTES: u64 = (std::mem::size_of::<crate::components::SolveScratch>()
+    + std::mem::size_of::<crate::components::LastStep>()) as u64;
+
+/// [`PARTICLE_BYTES_ESTIMATE`], plus twice [`SOLVE_STATE_BYTES`] for a particle that carries
+/// the solve state.
+#[must_use]
+pub const fn particle_bytes_estimate(solve_state: bool) -> u64 {
+    if solve_state {
+        PARTICLE_BYTES_ESTIMATE + 2 * SOLVE_STATE_BYTES
+    } else {
+        PARTICLE_BYTES_ESTIMATE
+    }
+}
 
 /// Limits of one simulation (a resource). See the [module docs](self) for what each limit
 /// guards and what happens over it.
@@ -59,10 +78,10 @@ impl Default for Budget {
 }
 
 impl Budget {
-    /// Estimated resident bytes of `particles` particles ([`PARTICLE_BYTES_ESTIMATE`] each).
+    /// Estimated resident bytes of `particles` particles ([`particle_bytes_estimate`] each).
     #[must_use]
-    pub fn estimated_bytes(particles: u64) -> u64 {
-        particles.saturating_mul(PARTICLE_BYTES_ESTIMATE)
+    pub fn estimated_bytes(particles: u64, solve_state: bool) -> u64 {
+        particles.saturating_mul(particle_bytes_estimate(solve_state))
     }
 
     /// Pairs visited by one pass of direct mutual gravity over `n` particles: `n (n - 1) / 2`.

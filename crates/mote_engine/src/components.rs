@@ -220,6 +220,15 @@ impl ParticleBundle {
         }
     }
 
+    /// The particle with the integrate stage's solve state, for spawning particles of an
+    /// effect whose method needs it ([`crate::integrate::needs_solve_state`]) in their final
+    /// table: without it the census adds the state right after the spawn, which moves the
+    /// particle to another table (and leaves the first one's memory allocated).
+    #[must_use]
+    pub fn with_solve_state(self) -> (Self, SolveScratch, LastStep) {
+        (self, SolveScratch::default(), LastStep::default())
+    }
+
     /// The particle with drag factor `s` ([`CrossSection`]).
     #[must_use]
     pub fn with_cross_section(self, s: f32) -> Self {

@@ -190,7 +190,19 @@ impl EffectSettings {
     /// ([`Budget::estimated_bytes`]).
     #[must_use]
     pub fn estimated_bytes(&self) -> u64 {
-        Budget::estimated_bytes(self.capacity.into())
+        Budget::estimated_bytes(self.capacity.into(), self.needs_solve_state())
+    }
+
+    /// Whether the effect's particles carry the integrate stage's solve state
+    /// ([`crate::integrate::needs_solve_state`]).
+    #[must_use]
+    pub fn needs_solve_state(&self) -> bool {
+        crate::integrate::needs_solve_state(
+            self.integrator,
+            self.compensated,
+            self.substeps,
+            self.collision.dt_collision.is_some(),
+        )
     }
 
     /// What the settings would ask of `budget` (called on otherwise valid settings).
@@ -215,7 +227,7 @@ impl EffectSettings {
                      budget's max_bytes {}: lower the capacity or raise Budget::max_bytes",
                     self.capacity,
                     crate::budget::human_bytes(bytes),
-                    crate::budget::PARTICLE_BYTES_ESTIMATE,
+                    crate::budget::particle_bytes_estimate(self.needs_solve_state()),
                     crate::budget::human_bytes(budget.max_bytes)
                 ),
             );
@@ -787,12 +799,7 @@ impl EffectParams {
             fields: CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders),
             colliders: compile_colliders(&settings.colliders),
             collision: settings.collision,
-            solve_state: crate::integrate::needs_solve_state(
-                settings.integrator,
-                settings.compensated,
-                settings.substeps,
-                settings.collision.dt_collision.is_some(),
-            ),
+            solve_state: settings.needs_solve_state(),
         }
     }
 }
