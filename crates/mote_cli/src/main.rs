@@ -61,7 +61,7 @@ enum Command {
         steps: usize,
         /// Only this scene (`fountain`, `fountain_noiseless`, `fountain_curl`,
         /// `fountain_curl_baked`, `drag_<method>` such as `drag_backward_euler`,
-        /// `drag_compensated`). Default: every scene.
+        /// `drag_compensated`, `fountain_steady`). Default: every scene.
         #[arg(long)]
         scenario: Option<String>,
         /// Instead, time one step of an N x N spring grid (K/m ~ 1e6 1/s^2, dt = 1/60 s) with
