@@ -160,11 +160,48 @@ pub fn for_each_run(
 ) {
     let mut start = 0;
     while let Some(&first) = effects.get(start) {
-        let len = effects[start..]
-            .iter()
-            .position(|e| *e != first)
-            .unwrap_or(effects.len() - start);
+        // 32 ids per test (a branch-free, vectorised compare); the run's end is then found in
+        // the block where an id differs.
+        let mut len = 0;
+        for block in effects[start..].chunks(32) {
+            if block.iter().fold(true, |all, e| all & (*e == first)) {
+                len += block.len();
+            } else {
+                len += block
+                    .iter()
+                    .position(|e| *e != first)
+                    .unwrap_or(block.len());
+                break;
+            }
+        }
         f(first, start..start + len);
         start += len;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::EffectId;
+
+    /// Every split of ids into runs, across the 32-id blocks: each run is maximal, in order,
+    /// and together they cover the slice.
+    #[test]
+    fn runs_are_maximal_and_cover_the_ids() {
+        for pattern in [
+            vec![(0u32, 1usize)],
+            vec![(3, 31), (4, 1), (3, 40)],
+            vec![(1, 32), (2, 32), (1, 64)],
+            vec![(5, 100), (6, 3), (5, 1), (7, 33)],
+        ] {
+            let ids: Vec<EffectId> = pattern
+                .iter()
+                .flat_map(|&(e, n)| std::iter::repeat_n(EffectId(e), n))
+                .collect();
+            let mut runs = Vec::new();
+            for_each_run(&ids, |e, r| runs.push((e.0, r.len())));
+            assert_eq!(runs, pattern);
+        }
+        for_each_run(&[], |_, _| panic!("no run in an empty slice"));
     }
 }

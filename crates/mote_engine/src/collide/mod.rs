@@ -66,7 +66,9 @@ use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
+use wide::{CmpLt, CmpNe, f32x4};
 
+use crate::columns::{LANES, flat, grouped, load};
 use crate::components::{Age, EffectId, Position, PreviousPosition, Velocity};
 use crate::effect::EffectTable;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
@@ -278,6 +280,28 @@ pub struct Hit {
     pub on_hit: OnHit,
 }
 
+/// For a plane normal along an axis (`±X`, `±Y` or `±Z`, exactly), per register of a
+/// [`Group`](crate::columns::Group): the normal's component on the lanes that hold that axis
+/// (0 elsewhere), and the mask of those lanes; `mask & (g * sign < offset)` is then set on
+/// the axis lanes of the particles inside. `None` for any other normal.
+fn axis_lanes(n: Vec3) -> Option<[(f32x4, f32x4); 3]> {
+    let axis = [Vec3::X, Vec3::Y, Vec3::Z]
+        .iter()
+        .position(|a| n == *a || n == -*a)?;
+    let sign = n[axis];
+    let lane = |i: usize| if i % 3 == axis { sign } else { 0.0 };
+    let reg = |k: usize| {
+        let sign = f32x4::new([
+            lane(4 * k),
+            lane(4 * k + 1),
+            lane(4 * k + 2),
+            lane(4 * k + 3),
+        ]);
+        (sign, sign.cmp_ne(f32x4::splat(0.0)))
+    };
+    Some([reg(0), reg(1), reg(2)])
+}
+
 /// What the collide stage needs of one effect in the current substep, worked out once per run
 /// of its particles (they sit together in their table) rather than once per particle.
 #[derive(Clone, Copy)]
@@ -473,10 +497,34 @@ pub fn collide_particles(
                         let shapes::Shape::Plane(plane) = &only.shape else {
                             unreachable!("planes_only holds planes")
                         };
-                        // The plane in locals: one dot product and compare per particle
-                        // (`signed_distance`, the same arithmetic).
                         let (n, offset) = (plane.normal, plane.offset);
-                        for (i, x) in run.clone().zip(&mut xs[run]) {
+                        let mut start = run.start;
+                        // An axis-aligned plane (the ground): four particles per test, on
+                        // the lanes of the axis alone. The test is a superset of the exact
+                        // one below (for finite x and z, `n . x = y` exactly), so no particle
+                        // inside is missed; only a group it flags is taken one by one.
+                        if let Some(lanes) = axis_lanes(n) {
+                            let end = run.start + grouped(run.len());
+                            let off = f32x4::splat(offset);
+                            while start < end {
+                                let g = load(flat(&xs[start..start + LANES]));
+                                let inside = (0..3).fold(f32x4::splat(0.0), |acc, k| {
+                                    let (sign, on_axis) = lanes[k];
+                                    acc | (on_axis & (g[k] * sign).cmp_lt(off))
+                                });
+                                if inside.any() {
+                                    for (i, x) in (start..start + LANES).zip(&mut xs[start..]) {
+                                        if n.dot(x.0) - offset < 0.0 {
+                                            resolve(x, i);
+                                        }
+                                    }
+                                }
+                                start += LANES;
+                            }
+                        }
+                        // The rest (or any plane): one dot product and compare per particle
+                        // (`signed_distance`, the same arithmetic).
+                        for (i, x) in (start..run.end).zip(&mut xs[start..run.end]) {
                             if n.dot(x.0) - offset < 0.0 {
                                 resolve(x, i);
                             }

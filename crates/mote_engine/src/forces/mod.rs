@@ -279,7 +279,7 @@ pub fn clear_forces(
             (forces.bypass_change_detection(), effects),
             |(forces, effects)| {
                 if all {
-                    forces.fill(Force(Vec3::ZERO));
+                    flat_mut::<Force, f32>(forces).fill(0.0);
                 } else {
                     for (f, e) in forces.iter_mut().zip(effects) {
                         if passes.wants_forces(e.index()) {
