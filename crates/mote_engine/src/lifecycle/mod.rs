@@ -77,37 +77,45 @@ impl LifecycleScratch {
                 .extend(entities.iter().map(|&e| (e, effect, Fate::Orphan)));
             return;
         }
-        // The common case first: one vectorised pass ages the run and tells whether any of
-        // its particles leaves (expired, or a number that is not finite, a mass not > 0; a
-        // lifetime not > 0 or NaN fails `age + slack < lifetime`); only then is the run walked
-        // particle by particle.
+        // Blocks of BLOCK particles. The common case first: one vectorised pass ages a block
+        // and tells whether any of its particles expires (a lifetime not > 0 or NaN fails
+        // `age + slack < lifetime` too), another whether any number is not finite or a mass
+        // not > 0. A block with neither is all alive; in a block where only expiry is found
+        // (a steady fountain has a few in most blocks) each particle's expiry is tested; only
+        // a block with bad numbers is checked particle by particle in full.
+        const BLOCK: usize = 64;
         let slack = crate::clock::TIME_SLACK;
-        let leaving = flat_mut::<Age, f64>(ages)
-            .iter_mut()
-            .zip(flat::<Lifetime, f32>(lives))
-            .fold(0u32, |acc, (a, &l)| {
-                *a += dt;
-                acc | u32::from(!(*a + slack < f64::from(l)))
-            })
-            != 0
-            || any_non_finite(flat(xs))
-            || any_non_finite(flat(vs))
-            || any_non_finite(flat(fs))
-            || any_not_positive_finite(flat(ms));
         let mut alive = entities.len() as u32;
-        if leaving {
-            let state = xs.iter().zip(vs).zip(fs.iter().zip(ms));
-            for (((&entity, age), life), ((x, v), (f, m))) in
-                entities.iter().zip(ages.iter()).zip(lives).zip(state)
-            {
-                let valid = state_is_valid(x, v, f, m) && life.0 > 0.0;
-                let expired = age.0 + slack >= f64::from(life.0);
-                if !valid || expired {
-                    alive -= 1;
-                    let fate = if valid { Fate::Expired } else { Fate::Invalid };
-                    self.doomed.push((entity, effect, fate));
+        let mut start = 0;
+        while start < entities.len() {
+            let end = (start + BLOCK).min(entities.len());
+            let r = start..end;
+            let expiring = flat_mut::<Age, f64>(&mut ages[r.clone()])
+                .iter_mut()
+                .zip(flat::<Lifetime, f32>(&lives[r.clone()]))
+                .fold(0u32, |acc, (a, &l)| {
+                    *a += dt;
+                    acc | u32::from(!(*a + slack < f64::from(l)))
+                })
+                != 0;
+            let bad = any_non_finite(flat(&xs[r.clone()]))
+                || any_non_finite(flat(&vs[r.clone()]))
+                || any_non_finite(flat(&fs[r.clone()]))
+                || any_not_positive_finite(flat(&ms[r.clone()]));
+            if expiring || bad {
+                for i in r {
+                    let life = lives[i].0;
+                    let valid =
+                        life > 0.0 && (!bad || state_is_valid(&xs[i], &vs[i], &fs[i], &ms[i]));
+                    let expired = ages[i].0 + slack >= f64::from(life);
+                    if !valid || expired {
+                        alive -= 1;
+                        let fate = if valid { Fate::Expired } else { Fate::Invalid };
+                        self.doomed.push((entities[i], effect, fate));
+                    }
                 }
             }
+            start = end;
         }
         let i = effect.index();
         if self.alive.len() <= i {
