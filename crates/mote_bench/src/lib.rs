@@ -206,6 +206,24 @@ pub fn initial_particles(n: usize, seed: u64) -> Vec<(Vec3, Vec3, f32)> {
 /// Lifetime given to benchmark particles (s): longer than any benchmark runs.
 pub const BENCH_LIFETIME: f32 = 1.0e6;
 
+/// A simulation stepping at the settings' dt with their effect spawned (no particles yet).
+#[must_use]
+pub fn simulation_with(
+    settings: EffectSettings,
+    parallel: bool,
+) -> (Simulation, mote_engine::EffectId) {
+    let mut sim = Simulation::new(StepConfig {
+        dt: settings.dt,
+        max_steps_per_frame: 8,
+    })
+    .expect("the scene's dt is valid");
+    let (_, effect) = sim
+        .spawn_effect(settings)
+        .expect("the scene's settings are valid");
+    sim.set_parallel(parallel);
+    (sim, effect)
+}
+
 /// A simulation holding the scene with `n` particles (for the steady fountain,
 /// [`steady::simulation`] with its births).
 #[must_use]
@@ -215,15 +233,7 @@ pub fn build_simulation(scenario: Scenario, n: usize, parallel: bool) -> Simulat
     }
     let settings = scenario.settings(n);
     let solve_state = settings.needs_solve_state();
-    let mut sim = Simulation::new(StepConfig {
-        dt: settings.dt,
-        max_steps_per_frame: 8,
-    })
-    .expect("the fountain's dt is valid");
-    let (_, effect) = sim
-        .spawn_effect(settings)
-        .expect("the fountain preset is valid");
-    sim.set_parallel(parallel);
+    let (mut sim, effect) = simulation_with(settings, parallel);
     let particles = initial_particles(n, 1)
         .into_iter()
         .enumerate()

@@ -28,9 +28,7 @@
 
 use glam::Vec3;
 use mote_engine::emit::ParticleIdAllocator;
-use mote_engine::{
-    Age, EffectSettings, Lifetime, ParticleBundle, Shape, Simulation, Span, StepConfig,
-};
+use mote_engine::{Age, EffectSettings, Lifetime, ParticleBundle, Shape, Simulation, Span};
 use rand::{RngExt, SeedableRng};
 
 use crate::{Scenario, initial_particles};
@@ -135,15 +133,7 @@ pub fn simulation(n: usize, parallel: bool, births: bool) -> Simulation {
     if !births {
         settings.emitters.clear();
     }
-    let mut sim = Simulation::new(StepConfig {
-        dt: settings.dt,
-        max_steps_per_frame: 8,
-    })
-    .expect("the fountain's dt is valid");
-    let (_, effect) = sim
-        .spawn_effect(settings)
-        .expect("the steady fountain is valid");
-    sim.set_parallel(parallel);
+    let (mut sim, effect) = crate::simulation_with(settings, parallel);
     let bundles: Vec<ParticleBundle> = {
         let world = sim.world_mut();
         let mut ids = world.resource_mut::<ParticleIdAllocator>();
