@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 /// what is left out ([`PreviousPosition`] at `x`, no [`Force`], [`Age`] 0, infinite
 /// [`Lifetime`], [`CrossSection`] 1) and a fresh [`ParticleId`]; it is counted as spawned
 /// ([`crate::lifecycle::census`]). The integrate stage's solve state
-/// ([`SolveScratch`](crate::components::SolveScratch), [`LastStep`](crate::components::LastStep))
+/// ([`SolveScratch`], [`LastStep`])
 /// is added only to particles whose effect needs it (implicit, predictor, staggered or
 /// compensated methods, substeps): see [`crate::integrate::needs_solve_state`]. Entities with a `Position` but no `EffectId` (an attractor's
 /// anchor, a pin's target) carry the same components but are no particle of any effect.
@@ -135,7 +135,7 @@ pub struct ParticleId(pub u64);
 
 impl ParticleId {
     /// The id of a particle spawned without one: replaced from the
-    /// [`ParticleIdAllocator`](crate::components::ParticleIdAllocator) when the particle is admitted
+    /// [`ParticleIdAllocator`] when the particle is admitted
     /// ([`crate::lifecycle::census`]).
     pub const UNASSIGNED: Self = Self(u64::MAX);
 }

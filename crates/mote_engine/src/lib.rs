@@ -53,6 +53,7 @@ pub use components::{
     Age, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position,
     PreviousPosition, Velocity,
 };
+pub use effect::advisor::attach_spring_network;
 pub use effect::{
     Effect, EffectParams, EffectSettings, EffectStats, EffectTable, SolverStats, Stability,
     reload_effect, spawn_effect,
@@ -61,9 +62,9 @@ pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};
 pub use fields::{FieldCoupling, FieldSettings, FieldTerm, PerlinSettings};
 pub use forces::{
     Anchor, Attractor, ForceSettings, InvalidAttractors, Spring, SpringDamping, SpringNetwork,
-    attach_spring_network, attach_spring_network_unchecked,
 };
 pub use integrate::{Integrator, Limit, SolverSettings, StepLimits, StiffnessRates, Substeps};
+pub use network::attach_spring_network_unchecked;
 pub use parallel::Parallelism;
 #[cfg(feature = "bevy_app")]
 pub use plugin::{MotePlugin, MotePluginError};

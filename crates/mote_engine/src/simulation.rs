@@ -212,7 +212,7 @@ impl Simulation {
     /// of its forces and spring networks, the stable and monotone limits of its integrator,
     /// and the substeps it runs.
     pub fn stability(&mut self, effect: EffectId) -> Option<Stability> {
-        crate::step::effect_stability(&mut self.world, effect, None)
+        crate::effect::advisor::effect_stability(&mut self.world, effect, None)
     }
 
     /// Replaces a live effect's settings (hot reload), checked against the simulation's

@@ -38,7 +38,7 @@ pub use interact::{
 };
 pub use network::{
     Anchor, NetworkError, Spring, SpringNetwork, SpringNode, accumulate_spring_forces,
-    attach_spring_network, attach_spring_network_unchecked, despawn_orphan_networks,
+    despawn_orphan_networks,
 };
 pub use point_gravity::{PointGravity, point_gravity_force};
 

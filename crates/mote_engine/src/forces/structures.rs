@@ -7,13 +7,12 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use super::network::{
-    Anchor, NetworkError, Spring, SpringNetwork, attach_spring_network_unchecked,
-};
+use super::network::{Anchor, NetworkError, Spring, SpringNetwork};
 use crate::clock::SimClock;
 use crate::components::ParticleIdAllocator;
 use crate::components::{EffectId, ParticleBundle, Position};
 use crate::effect::EffectTable;
+use crate::network::attach_spring_network_unchecked;
 use crate::network::spring::SpringDamping;
 use crate::validate::Validator;
 

@@ -9,7 +9,7 @@ pub mod spring;
 use bevy_ecs::prelude::*;
 use glam::{Mat3, Vec3};
 
-use crate::components::EffectId;
+use crate::components::{EffectId, Position};
 
 use spring::{SpringDamping, anchor_spring_force, pair_spring_force, pair_spring_jacobian};
 
@@ -141,7 +141,7 @@ pub enum NetworkError {
 
 /// Springs between particles of one effect, on an entity of its own (with the effect's
 /// [`EffectId`]). Each node particle carries a [`SpringNode`]. Build it with
-/// [`SpringNetwork::new`] and add it with [`attach_spring_network`].
+/// [`SpringNetwork::new`] and add it with [`attach_spring_network`](crate::attach_spring_network).
 ///
 /// Forces (accumulate stage): every spring adds [`pair_spring_force`] to `a` and its negative
 /// to `b` (total momentum is conserved), every anchor `-K (x - point) - D v`. Implicit
@@ -153,7 +153,7 @@ pub enum NetworkError {
 /// When the network entity is despawned (or its `SpringNetwork` removed), its nodes become
 /// free particles again (their [`SpringNode`] is removed, so they are integrated one by one);
 /// when its effect is gone, the emit stage despawns the network
-/// ([`despawn_orphan_networks`]).
+/// ([`despawn_orphan_networks`](crate::forces::despawn_orphan_networks)).
 #[derive(Component, Clone, Debug, PartialEq)]
 #[component(on_remove = free_network_nodes)]
 pub struct SpringNetwork {
@@ -373,4 +373,46 @@ fn free_network_nodes(
             e.try_remove::<SpringNode>();
         }
     }
+}
+
+/// [`attach_spring_network`](crate::attach_spring_network) without the stability check: for experiments and benchmarks
+/// that run a network at a step its integrator is unstable at on purpose. Every such step is
+/// counted in [`SolverStats::unstable_steps`](crate::SolverStats::unstable_steps).
+pub fn attach_spring_network_unchecked(
+    world: &mut World,
+    effect: EffectId,
+    network: SpringNetwork,
+) -> Result<Entity, NetworkError> {
+    for (i, &node) in network.nodes.iter().enumerate() {
+        let Ok(e) = world.get_entity(node) else {
+            return Err(NetworkError::NotAParticle(i, effect));
+        };
+        if e.get::<EffectId>() != Some(&effect) || !e.contains::<Position>() {
+            return Err(NetworkError::NotAParticle(i, effect));
+        }
+        if e.contains::<SpringNode>() {
+            return Err(NetworkError::AlreadyInNetwork(i));
+        }
+    }
+    let mut unique = network.nodes.clone();
+    unique.sort_unstable();
+    if let Some(w) = unique.windows(2).position(|w| w[0] == w[1]) {
+        let dup = network
+            .nodes
+            .iter()
+            .rposition(|&n| n == unique[w])
+            .unwrap_or(w);
+        return Err(NetworkError::AlreadyInNetwork(dup));
+    }
+    let nodes = network.nodes.clone();
+    let entity = world
+        .spawn((network, effect, crate::network::NetworkSolve::default()))
+        .id();
+    for (i, node) in nodes.into_iter().enumerate() {
+        world.entity_mut(node).insert(SpringNode {
+            network: entity,
+            index: i as u32,
+        });
+    }
+    Ok(entity)
 }

@@ -7,6 +7,8 @@
 //! [`Effect::set_settings`], which validates them first; the particles stay, and the emit stage
 //! recompiles the effect's entry in [`EffectTable`] on the next step.
 
+pub mod advisor;
+
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -1054,7 +1056,7 @@ pub fn reload_effect(
             ),
         }]));
     }
-    let verdict = crate::step::effect_stability(world, effect, Some(&settings));
+    let verdict = advisor::effect_stability(world, effect, Some(&settings));
     if let Some(v) = verdict
         && !v.is_stable()
     {
