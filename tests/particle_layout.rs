@@ -159,3 +159,37 @@ fn changed_position_reports_the_games_writes_not_motes_steps() {
     let (written, _) = changed_tick(&sim);
     assert_ne!(written, spawned, "the game's write does");
 }
+
+/// A particle of an implicit effect that the game spawns and despawns in one command queue
+/// (its solve state added between the two) is counted once in and once out, and nothing of it
+/// is left.
+#[test]
+fn a_particle_spawned_and_despawned_in_one_queue_is_counted_in_and_out() {
+    let backward = EffectSettings {
+        integrator: Integrator::BackwardEuler,
+        ..EffectSettings::default()
+    };
+    let (mut sim, effect) = sim_with(backward, 1.0 / 60.0);
+    let mut queue = bevy_ecs::world::CommandQueue::default();
+    {
+        let mut commands = bevy_ecs::system::Commands::new(&mut queue, sim.world());
+        let e = commands
+            .spawn(mote::ParticleBundle::new(
+                ParticleId::UNASSIGNED,
+                effect,
+                Vec3::ZERO,
+                Vec3::X,
+                1.0,
+                1.0,
+            ))
+            .id();
+        commands.entity(e).despawn();
+    }
+    queue.apply(sim.world_mut());
+    sim.step();
+    let stats = sim.effect_stats(effect).unwrap();
+    assert_eq!(stats.spawned, 1);
+    assert_eq!(stats.removed_by_game, 1);
+    assert_eq!(stats.alive, 0);
+    assert_eq!(with_state(&mut sim), (0, 0));
+}

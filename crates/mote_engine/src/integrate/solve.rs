@@ -535,7 +535,8 @@ pub fn admit_solve_state(
         });
     });
     if !lacking.is_empty() {
-        commands.insert_batch(
+        // `try_`: a particle despawned before the commands apply is skipped, not a panic.
+        commands.try_insert_batch(
             lacking
                 .into_iter()
                 .map(|e| (e, (SolveScratch::default(), LastStep::default())))

@@ -115,10 +115,11 @@ fn admit(world: &mut DeferredWorld, entity: Entity) {
     // The integrate stage's solve state, for effects whose method needs it
     // ([`crate::integrate::needs_solve_state`]); applied right after the spawn.
     if needs_state && !world.entity(entity).contains::<SolveScratch>() {
+        // `try_`: the particle may be gone again before the command applies.
         world
             .commands()
             .entity(entity)
-            .insert((SolveScratch::default(), LastStep::default()));
+            .try_insert((SolveScratch::default(), LastStep::default()));
     }
 }
 
