@@ -193,3 +193,95 @@ fn a_particle_spawned_and_despawned_in_one_queue_is_counted_in_and_out() {
     assert_eq!(stats.alive, 0);
     assert_eq!(with_state(&mut sim), (0, 0));
 }
+
+/// The same for the particles Mote moves outside the column kernels: the nodes of a spring
+/// network (their forces and their coupled solve) and an orbiter's mutual gravity. Position,
+/// velocity and force change ticks stay put over steps that move them.
+#[test]
+fn network_and_mutual_gravity_writes_set_no_change_tick() {
+    for preset in ["rope.ron", "orbit.ron"] {
+        let path = format!("{}/assets/presets/{preset}", env!("CARGO_MANIFEST_DIR"));
+        let settings = mote::preset::load_preset(&path).unwrap_or_else(|e| panic!("{e}"));
+        let mut sim = Simulation::new(StepConfig {
+            dt: settings.dt,
+            max_steps_per_frame: 8,
+        })
+        .unwrap();
+        sim.spawn_effect(settings).unwrap();
+        sim.step();
+        let ticks = |sim: &mut Simulation| {
+            let world = sim.world_mut();
+            let mut q = world.query::<(bevy_ecs::entity::Entity, &ParticleId)>();
+            let mut particles: Vec<_> = q.iter(world).map(|(e, id)| (*id, e)).collect();
+            particles.sort();
+            particles
+                .iter()
+                .map(|&(_, e)| {
+                    let r = world.entity(e);
+                    (
+                        r.get_change_ticks::<Position>().unwrap().changed,
+                        r.get_change_ticks::<Velocity>().unwrap().changed,
+                        r.get_change_ticks::<Force>().unwrap().changed,
+                        r.get::<Position>().unwrap().0,
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        let before = ticks(&mut sim);
+        for _ in 0..3 {
+            sim.step();
+        }
+        let after = ticks(&mut sim);
+        assert_eq!(before.len(), after.len(), "{preset}");
+        assert!(
+            before.iter().zip(&after).any(|(b, a)| b.3 != a.3),
+            "{preset}: something moved"
+        );
+        for (b, a) in before.iter().zip(&after) {
+            assert_eq!((b.0, b.1, b.2), (a.0, a.1, a.2), "{preset}");
+        }
+    }
+}
+
+/// A particle spawned with `SolveScratch` alone (its required `LastStep` comes with it), and
+/// one whose `LastStep` the game removed, are both moved: the emit stage gives the latter its
+/// `LastStep` back, whatever the effect's method.
+#[test]
+fn partial_solve_state_is_completed_and_moved() {
+    for integrator in [Integrator::SymplecticEuler, Integrator::BackwardEuler] {
+        let (mut sim, effect) = sim_with(
+            EffectSettings {
+                integrator,
+                ..EffectSettings::default()
+            },
+            1.0 / 60.0,
+        );
+        let with_scratch = sim
+            .world_mut()
+            .spawn((
+                mote::ParticleBundle::new(
+                    ParticleId::UNASSIGNED,
+                    effect,
+                    Vec3::ZERO,
+                    Vec3::X,
+                    1.0,
+                    1e9,
+                ),
+                SolveScratch::default(),
+            ))
+            .id();
+        let stripped = spawn(&mut sim, effect, 9, Vec3::ZERO, Vec3::X, 1.0);
+        sim.world_mut()
+            .entity_mut(stripped)
+            .insert(SolveScratch::default())
+            .remove::<LastStep>();
+        for _ in 0..5 {
+            sim.step();
+        }
+        for e in [with_scratch, stripped] {
+            let x = sim.world().get::<Position>(e).unwrap().0.x;
+            // Five steps of 1/60 s at 1 m/s (no force).
+            assert!((x - 5.0 / 60.0).abs() < 1e-6, "{integrator:?}: x = {x}");
+        }
+    }
+}

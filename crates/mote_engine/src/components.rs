@@ -264,6 +264,7 @@ impl ParticleIdAllocator {
 /// the current (sub)step and the current estimate of the solved acceleration. Meaningful only
 /// inside a step.
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+#[require(LastStep)]
 pub struct SolveScratch {
     /// `v(n)` (m/s).
     pub v0: Vec3,

@@ -13,8 +13,9 @@
 //!
 //! Mote's own stages rewrite the state of every particle every step, so a change tick set by
 //! them would say nothing (`Changed<Position>` would match every particle on every step) and
-//! costs a 4-byte store per component per particle per pass. The built-in per-particle
-//! systems therefore write through `ContiguousMut::bypass_change_detection`: for the particle
+//! costs a 4-byte store per component per particle per pass. The built-in stage systems
+//! therefore write through `bypass_change_detection` (the column kernels, spring networks,
+//! mutual gravity and attractors, collider kills, the substeps' restore): for the particle
 //! components ([`Position`](crate::Position), [`PreviousPosition`](crate::PreviousPosition),
 //! [`Velocity`](crate::Velocity), [`Force`](crate::Force), [`Age`](crate::Age)) `Changed<T>`
 //! means *changed by something other than Mote's stages*: the game, a user system, a hot

@@ -551,7 +551,7 @@ pub fn collide_particles(
         events.events.append(&mut scratch.events);
         for entity in scratch.killed.drain(..) {
             if let Ok(mut age) = ages.get_mut(entity) {
-                age.0 = f64::INFINITY;
+                age.bypass_change_detection().0 = f64::INFINITY;
             }
         }
     }

@@ -94,7 +94,7 @@ pub fn accumulate_mutual_gravity(
         );
         for (row, f) in s.rows.iter().zip(&s.f) {
             if let Ok(mut force) = forces.get_mut(row.1) {
-                force.0 += *f;
+                force.bypass_change_detection().0 += *f;
             }
         }
     }
@@ -170,11 +170,11 @@ pub fn accumulate_attractors(
                 continue;
             }
             let f = super::point_gravity_force(attractor.gm, attractor.softening, x.0 - at.0, m.0);
-            force.0 += f;
+            force.bypass_change_detection().0 += f;
             reaction -= f;
         }
         if let Ok((.., mut force)) = particles.get_mut(source) {
-            force.0 += reaction;
+            force.bypass_change_detection().0 += reaction;
         }
     }
     if let Some(mut invalid) = invalid {

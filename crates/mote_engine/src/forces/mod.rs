@@ -26,6 +26,9 @@ pub mod penalty;
 mod point_gravity;
 pub mod structures;
 
+/// Attaching a network checks its effect's stability: it lives with the advisor.
+pub use crate::effect::advisor::attach_spring_network;
+pub use crate::network::attach_spring_network_unchecked;
 pub use crate::network::spring::{
     SpringDamping, anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
     pair_spring_jacobian,
@@ -207,8 +210,10 @@ impl LinearForces {
     ) {
         let (g, d, dw) = (self.gravity, self.drag, self.drag_wind);
         if self.stiffness == 0.0 && self.damping == 0.0 && self.stiffness_anchor == Vec3::ZERO {
-            // `m g + s (D w - D v)`, lane by lane as `Vec3` computes it (bit for bit), four
-            // particles at a time so that it vectorises.
+            // `m g + s (D w - D v)`, lane by lane as `Vec3` computes it (bit for bit for a
+            // finite state; the general form's `- 0 v - 0 x` terms are left out, so an infinite
+            // position no longer turns the force NaN: the lifecycle removes that particle for
+            // its position all the same), four particles at a time so that it vectorises.
             let n = grouped(m.len());
             let (gt, dwt) = (tile(g), tile(dw));
             let fs = flat_mut::<_, f32>(&mut f[..n]).chunks_exact_mut(GROUP);

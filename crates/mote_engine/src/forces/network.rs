@@ -69,7 +69,7 @@ pub fn accumulate_spring_forces(
         network.forces_of_present(x, v, present, f);
         for (&node, f) in network.nodes.iter().zip(f.iter()) {
             if let Ok((_, _, mut force)) = nodes.get_mut(node) {
-                force.0 += *f;
+                force.bypass_change_detection().0 += *f;
             }
         }
     }

@@ -59,6 +59,8 @@ pub mod solve;
 mod staggered;
 
 pub use crate::components::{LastStep, SolveScratch};
+/// The step plan, now below every stage ([`crate::plan`]); here under its old path.
+pub use crate::plan as passes;
 pub use crate::plan::{EffectPass, IntegrationPasses, PassStatus};
 pub use compensated::compensated_add;
 pub use euler::{forward_euler, symplectic_euler, symplectic_euler_position_first};

@@ -521,22 +521,25 @@ fn symplectic_euler_run(
 pub fn admit_solve_state(
     mut commands: Commands,
     mut q: Query<(Entity, &EffectId), (With<ParticleId>, Without<SolveScratch>)>,
+    half: Query<Entity, (With<SolveScratch>, Without<LastStep>)>,
     table: Res<EffectTable>,
 ) {
-    if !table.iter().any(|(_, slot)| slot.params.solve_state) {
-        return;
-    }
-    let mut lacking = Vec::new();
-    for_each_table!(q, |(entities, effects)| {
-        for_each_run(effects, |e, run| {
-            if table.params(e).is_some_and(|p| p.solve_state) {
-                lacking.extend_from_slice(&entities[run]);
-            }
+    // A particle whose `LastStep` the game removed is moved by neither integrate system: it
+    // gets it back, whatever its effect (no archetype normally matches, so this costs nothing).
+    let mut lacking: Vec<Entity> = half.iter().collect();
+    if table.iter().any(|(_, slot)| slot.params.solve_state) {
+        for_each_table!(q, |(entities, effects)| {
+            for_each_run(effects, |e, run| {
+                if table.params(e).is_some_and(|p| p.solve_state) {
+                    lacking.extend_from_slice(&entities[run]);
+                }
+            });
         });
-    });
+    }
     if !lacking.is_empty() {
-        // `try_`: a particle despawned before the commands apply is skipped, not a panic.
-        commands.try_insert_batch(
+        // `try_`: a particle despawned before the commands apply is skipped, not a panic;
+        // `if_new`: state a particle already has is kept.
+        commands.try_insert_batch_if_new(
             lacking
                 .into_iter()
                 .map(|e| (e, (SolveScratch::default(), LastStep::default())))
@@ -861,11 +864,12 @@ impl NetworkBuffers {
                 continue;
             }
             if let Ok((mut x, mut x0, mut v, _, _, _, mut sc, mut last)) = nodes.get_mut(node) {
-                x.0 = self.x[i];
-                x0.0 = self.x0[i];
-                v.0 = self.v[i];
-                *sc = self.sc[i];
-                last.0 = self.last[i];
+                // Mote's own writes: no change ticks ([`crate::parallel`]).
+                x.bypass_change_detection().0 = self.x[i];
+                x0.bypass_change_detection().0 = self.x0[i];
+                v.bypass_change_detection().0 = self.v[i];
+                *sc.bypass_change_detection() = self.sc[i];
+                last.bypass_change_detection().0 = self.last[i];
             }
         }
     }
@@ -1188,7 +1192,7 @@ pub fn restore_step_start(
     }
     for (mut prev, sc, e) in &mut q {
         if last(e) {
-            prev.0 = sc.x_step;
+            prev.bypass_change_detection().0 = sc.x_step;
         }
     }
 }

@@ -114,12 +114,14 @@ fn admit(world: &mut DeferredWorld, entity: Entity) {
     }
     // The integrate stage's solve state, for effects whose method needs it
     // ([`crate::integrate::needs_solve_state`]); applied right after the spawn.
-    if needs_state && !world.entity(entity).contains::<SolveScratch>() {
+    let entity_ref = world.entity(entity);
+    if needs_state && !(entity_ref.contains::<SolveScratch>() && entity_ref.contains::<LastStep>())
+    {
         // `try_`: the particle may be gone again before the command applies.
         world
             .commands()
             .entity(entity)
-            .try_insert((SolveScratch::default(), LastStep::default()));
+            .try_insert_if_new((SolveScratch::default(), LastStep::default()));
     }
 }
 
