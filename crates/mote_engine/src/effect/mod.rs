@@ -922,42 +922,10 @@ impl EffectTable {
         &self.retired
     }
 
-    /// A cursor for per-particle loops that caches the last effect looked up (particles of one
-    /// effect tend to sit together in a table).
-    #[must_use]
-    #[inline]
-    pub fn lookup(&self) -> EffectLookup<'_> {
-        EffectLookup {
-            table: self,
-            last: None,
-        }
-    }
-
     /// Number of id slots (live or not): a bound for dense per-effect arrays.
     #[must_use]
     pub fn id_bound(&self) -> usize {
         self.slots.len()
-    }
-}
-
-/// See [`EffectTable::lookup`].
-pub struct EffectLookup<'a> {
-    table: &'a EffectTable,
-    last: Option<(EffectId, Option<&'a EffectParams>)>,
-}
-
-impl<'a> EffectLookup<'a> {
-    /// The compiled settings of a live effect.
-    #[inline]
-    pub fn params(&mut self, id: EffectId) -> Option<&'a EffectParams> {
-        match self.last {
-            Some((last, params)) if last == id => params,
-            _ => {
-                let params = self.table.params(id);
-                self.last = Some((id, params));
-                params
-            }
-        }
     }
 }
 

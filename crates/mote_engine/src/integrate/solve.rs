@@ -363,41 +363,37 @@ pub fn integrate_particles(
             par.parallel,
             data,
             |(xs, x0s, vs, (fs, ms, css), (scs, lasts), effects)| {
-                let mut lookup = table.lookup();
                 let mut local: Vec<Tally> = Vec::new();
-                let items = xs.iter_mut().zip(x0s.iter_mut()).zip(vs.iter_mut());
-                let forces = fs.iter().zip(ms.iter().zip(css));
-                let rest = forces.zip(scs.iter_mut().zip(lasts.iter_mut()));
-                for ((((x, x0), v), ((f, (m, cs)), (sc, last))), e) in items.zip(rest).zip(effects)
-                {
-                    let Some(p) = lookup.params(*e) else {
-                        continue;
-                    };
-                    let Some(ep) = passes.effect(e.index()) else {
-                        continue;
+                // Per run of one effect: its parameters and pass looked up once.
+                for_each_run(effects, |e, run| {
+                    let (Some(p), Some(ep)) = (table.params(e), passes.effect(e.index())) else {
+                        return;
                     };
                     if matches!(ep.status, PassStatus::Idle | PassStatus::Done) {
-                        continue;
+                        return;
                     }
                     let i = e.index();
                     if local.len() <= i {
                         local.resize(i + 1, Tally::default());
                     }
-                    step_particle(
-                        p,
-                        ep.status,
-                        first_substep,
-                        ep.dt,
-                        &mut x.0,
-                        &mut x0.0,
-                        &mut v.0,
-                        f.0,
-                        (m.0, cs.0),
-                        sc,
-                        &mut last.0,
-                        &mut local[i],
-                    );
-                }
+                    let tally = &mut local[i];
+                    for j in run {
+                        step_particle(
+                            p,
+                            ep.status,
+                            first_substep,
+                            ep.dt,
+                            &mut xs[j].0,
+                            &mut x0s[j].0,
+                            &mut vs[j].0,
+                            fs[j].0,
+                            (ms[j].0, css[j].0),
+                            &mut scs[j],
+                            &mut lasts[j].0,
+                            tally,
+                        );
+                    }
+                });
                 if !local.is_empty() {
                     merge_into(&mut total.lock().expect("tally lock"), &local);
                 }

@@ -114,9 +114,10 @@ fn admit(world: &mut DeferredWorld, entity: Entity) {
     }
     // The integrate stage's solve state, for effects whose method needs it
     // ([`crate::integrate::needs_solve_state`]); applied right after the spawn.
-    let entity_ref = world.entity(entity);
-    if needs_state && !(entity_ref.contains::<SolveScratch>() && entity_ref.contains::<LastStep>())
-    {
+    if needs_state && {
+        let e = world.entity(entity);
+        !(e.contains::<SolveScratch>() && e.contains::<LastStep>())
+    } {
         // `try_`: the particle may be gone again before the command applies.
         world
             .commands()
