@@ -13,17 +13,43 @@ def module_of(path):
     return rel.split(os.sep)[0].removesuffix('.rs')
 
 def code_lines(text):
-    out, in_tests = [], False
+    """The file's code without comments and test-only items: an inline `#[cfg(test)] mod x {`
+    ends the code (test modules come last); a `#[cfg(test)]` item of one line (`mod x;`,
+    `use ...;`) is dropped alone."""
+    out, pending = [], False
     for line in text.split('\n'):
         s = line.strip()
-        if s.startswith('#[cfg(test)]'):
-            in_tests = True
-        if in_tests:
-            continue
         if s.startswith('//'):
             continue
+        if s.startswith('#[cfg(test)]'):
+            pending = True
+            continue
+        if pending:
+            if s.startswith('#['):
+                continue
+            pending = False
+            if re.match(r'(pub(\([a-z]+\))? )?mod [a-z_0-9]+\s*\{', s):
+                break
+            if s.endswith(';'):
+                continue
         out.append(line.split('//')[0])
     return '\n'.join(out)
+
+def test_only_files(src):
+    """Files of modules declared `#[cfg(test)] mod x;`."""
+    skip = set()
+    for root, _, files in os.walk(src):
+        for f in files:
+            if not f.endswith('.rs'):
+                continue
+            lines = open(os.path.join(root, f)).read().split('\n')
+            for a, b in zip(lines, lines[1:]):
+                m = re.match(r'\s*(?:pub(?:\([a-z]+\))? )?mod ([a-z_0-9]+);', b)
+                if a.strip().startswith('#[cfg(test)]') and m:
+                    base = root if f in ('mod.rs', 'lib.rs') else os.path.join(root, f[:-3])
+                    skip.add(os.path.normpath(os.path.join(base, m.group(1) + '.rs')))
+                    skip.add(os.path.normpath(os.path.join(base, m.group(1), 'mod.rs')))
+    return skip
 
 # `crate::Name` through the root's re-exports: `pub use module::{Name, ...}` in lib.rs.
 reexports = {}
@@ -35,11 +61,14 @@ for module, name in re.findall(r'pub use ([a-z_]+)(?:::[a-z_]+)*::([A-Za-z_][A-Z
     reexports[name] = module
 
 edges = {}
+TEST_ONLY = test_only_files(SRC)
 for root, _, files in os.walk(SRC):
     for f in files:
         if not f.endswith('.rs'):
             continue
         p = os.path.join(root, f)
+        if os.path.normpath(p) in TEST_ONLY:
+            continue
         m = module_of(p)
         text = code_lines(open(p).read())
         for target in re.findall(r'crate::([a-z_]+)', text):

@@ -1237,10 +1237,9 @@ fn despawned_network_frees_its_nodes_and_effects_take_their_networks() {
     }
     let effect_entity = sim
         .world()
-        .resource::<mote::EffectTable>()
-        .slot(id2)
-        .unwrap()
-        .entity;
+        .resource::<mote::EffectRegistry>()
+        .entity(id2)
+        .unwrap();
     sim.world_mut().despawn(effect_entity);
     sim.step();
     let left = sim

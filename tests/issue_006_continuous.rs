@@ -43,8 +43,8 @@ use mote::collide::shapes::SphereShape;
 use mote::prelude::*;
 use mote::{
     BoxSettings, CapsuleSettings, Collider, ColliderId, ColliderSettings, CollisionEvent,
-    CollisionEvents, CollisionSettings, Detection, EffectTable, HeightfieldSettings, Heights,
-    Material, PlaneSettings, SphereSettings,
+    CollisionEvents, CollisionSettings, Detection, HeightfieldSettings, Heights, Material,
+    PlaneSettings, SphereSettings,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg32;
@@ -1411,8 +1411,8 @@ fn grid_broad_phase_finds_the_brute_force_first_impact() {
     );
     assert!(
         sim.world()
-            .resource::<EffectTable>()
-            .params(id)
+            .resource::<mote::PerEffect<mote::collide::CollideParams>>()
+            .get(id)
             .unwrap()
             .colliders
             .has_grid()

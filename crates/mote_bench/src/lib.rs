@@ -343,7 +343,7 @@ fn fused_step(
     for i in 0..position.len() {
         let (x, v, m) = (position[i], velocity[i], mass[i]);
         let force = |x: Vec3, v: Vec3| {
-            let mut f = params.forces.eval(x, v, m, 1.0);
+            let mut f = params.forces.linear.eval(x, v, m, 1.0);
             if !params.fields.fields.is_empty() {
                 // The bench fields do not vary in time: sampled at t = 0.
                 f += params.fields.force(x, v, 1.0, 0.0);
@@ -351,7 +351,7 @@ fn fused_step(
             f
         };
         let f = force(x, v);
-        let (mut nx, mut nv) = match params.scheme {
+        let (mut nx, mut nv) = match params.integrate.scheme {
             Scheme::Explicit(ExplicitMethod::ForwardEuler) => {
                 integrate::forward_euler(x, v, f / m, dt)
             }
@@ -363,8 +363,8 @@ fn fused_step(
                 // the implicit step has the closed form a = F(xp, vp) / (m + cx K + cv D).
                 let (xp, vp) = s.predict(x, v, f / m, dt);
                 let (cx, cv) = s.coefficients(dt, dt);
-                let k = params.forces.stiffness;
-                let d = params.forces.drag_at(1.0) + params.fields.wind_drag();
+                let k = params.forces.linear.stiffness;
+                let d = params.forces.linear.drag_at(1.0) + params.fields.wind_drag();
                 let a = force(xp, vp) / (m + cx * k + cv * d);
                 s.finish(x, v, xp + cx * a, vp + cv * a, a, dt)
             }
@@ -375,10 +375,10 @@ fn fused_step(
             v: nv,
             dt,
             lag: 0.0,
-            velocity_is_average: params.integrator.velocity_is_average(),
+            velocity_is_average: params.collide.velocity_is_average,
         };
         mote_engine::collide::resolve_interference(
-            &[&params.colliders],
+            &[&params.collide.colliders],
             &mut step,
             &mut scratch,
             &mut |_| {},

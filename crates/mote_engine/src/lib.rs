@@ -50,12 +50,12 @@ pub use collide::{
     Material, OnHit, PlaneSettings, SphereSettings,
 };
 pub use components::{
-    Age, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId, Position,
-    PreviousPosition, Velocity,
+    Age, Census, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId,
+    PerEffect, Position, PreviousPosition, Velocity,
 };
 pub use effect::advisor::attach_spring_network;
 pub use effect::{
-    Effect, EffectParams, EffectSettings, EffectStats, EffectTable, SolverStats, Stability,
+    Effect, EffectParams, EffectRegistry, EffectSettings, EffectStats, SolverStats, Stability,
     reload_effect, spawn_effect,
 };
 pub use emit::{Burst, Emitter, EmitterSettings, EmitterState, Shape, Span};

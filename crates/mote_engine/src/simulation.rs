@@ -9,7 +9,7 @@ use bevy_ecs::system::ScheduleSystem;
 pub use crate::clock::SimClock;
 use crate::components::EffectId;
 use crate::components::ParticleIdAllocator;
-use crate::effect::{EffectSettings, EffectStats, EffectTable, Stability, spawn_effect};
+use crate::effect::{EffectSettings, EffectStats, Stability, spawn_effect};
 use crate::integrate::{IntegrationPasses, PassTallies};
 use crate::lifecycle::OrphanCount;
 use crate::parallel::{Parallelism, init_compute_pool};
@@ -152,7 +152,7 @@ impl Simulation {
     /// Counters of a live effect.
     #[must_use]
     pub fn effect_stats(&self, id: EffectId) -> Option<EffectStats> {
-        self.world.resource::<EffectTable>().stats(id)
+        EffectStats::of(&self.world, id)
     }
 
     /// The step configuration.
@@ -281,7 +281,7 @@ pub(crate) fn validate_config(config: &StepConfig) -> Result<(), StepError> {
 pub fn install_resources(world: &mut World) {
     world.init_resource::<SimClock>();
     world.init_resource::<crate::budget::Budget>();
-    world.init_resource::<EffectTable>();
+    crate::effect::init_tables(world);
     world.init_resource::<ParticleIdAllocator>();
     world.init_resource::<Parallelism>();
     world.init_resource::<ActiveStages>();

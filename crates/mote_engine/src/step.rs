@@ -20,10 +20,10 @@
 use bevy_ecs::prelude::*;
 
 use crate::clock::SimClock;
-use crate::components::EffectId;
-use crate::effect::EffectTable;
+use crate::collide::CollideParams;
+use crate::components::{EffectId, PerEffect};
 pub use crate::effect::advisor::{effect_stability, live_rates, network_rates};
-use crate::integrate::{EffectPass, IntegrationPasses, Substeps};
+use crate::integrate::{EffectPass, IntegrateParams, IntegrationPasses, SolverStats, Substeps};
 use crate::schedule::{ActiveStages, MoteSystems};
 
 /// Most force passes in one substep: a guard against a system that keeps an effect iterating
@@ -39,9 +39,9 @@ fn set(world: &mut World, stages: ActiveStages) {
 pub fn plan_step(world: &mut World) -> u32 {
     let dt = world.resource::<SimClock>().dt;
     let needs_rates = world
-        .resource::<EffectTable>()
+        .resource::<PerEffect<IntegrateParams>>()
         .iter()
-        .any(|(_, s)| matches!(s.params.substeps, Substeps::Auto { .. }));
+        .any(|(_, p)| matches!(p.substeps, Substeps::Auto { .. }));
     // Automatic substeps follow every live particle; fixed ones are checked against the
     // networks (the settings' own rates were checked by validation).
     let live = if needs_rates {
@@ -49,35 +49,42 @@ pub fn plan_step(world: &mut World) -> u32 {
     } else {
         network_rates(world)
     };
+    let collision_steps: Vec<(EffectId, u32)> = world
+        .resource::<PerEffect<CollideParams>>()
+        .iter()
+        .map(|(id, p)| (id, p.collision.collision_steps(dt)))
+        .collect();
     let mut plans = Vec::new();
+    let mut counted = Vec::new();
     {
-        let mut table = world.resource_mut::<EffectTable>();
-        let bound = table.id_bound();
-        plans.resize(bound, EffectPass::default());
-        let ids: Vec<EffectId> = table.iter().map(|(id, _)| id).collect();
-        for id in ids {
-            let slot = table.slot_mut(id).expect("live effect");
-            let p = &slot.params;
+        let mut table = world.resource_mut::<PerEffect<IntegrateParams>>();
+        plans.resize(table.id_bound(), EffectPass::default());
+        for (id, p) in table.iter_mut() {
             let rates = live
                 .get(id.index())
                 .map_or(p.rates, |live| p.rates.max(*live));
-            let substeps = p.substeps;
-            let stable = slot.params.cached_stable_limit(rates);
+            let stable = p.cached_stable_limit(rates);
             // Fixed collision time stepping: at least one substep per collision step.
-            let n = substeps
-                .count(dt, stable)
-                .max(slot.params.collision.collision_steps(dt));
-            if !stable.allows(dt / f64::from(n)) {
-                // Unstable at the substeps it runs (fixed ones too small, or not even the
-                // most automatic ones enough): the step runs, counted, never silent.
-                slot.stats.solver.unstable_steps += 1;
-            }
-            slot.stats.solver.substeps = n;
+            let collide = collision_steps
+                .iter()
+                .find(|(c, _)| *c == id)
+                .map_or(1, |&(_, n)| n);
+            let n = p.substeps.count(dt, stable).max(collide);
+            // Unstable at the substeps it runs (fixed ones too small, or not even the most
+            // automatic ones enough): the step runs, counted, never silent.
+            counted.push((id, n, !stable.allows(dt / f64::from(n))));
             plans[id.index()] = EffectPass {
                 substeps: n,
                 dt: (dt / f64::from(n)) as f32,
                 ..EffectPass::default()
             };
+        }
+    }
+    let mut stats = world.resource_mut::<PerEffect<SolverStats>>();
+    for (id, n, unstable) in counted {
+        if let Some(s) = stats.get_mut(id) {
+            s.substeps = n;
+            s.unstable_steps += u64::from(unstable);
         }
     }
     let most = plans.iter().map(|p| p.substeps).max().unwrap_or(1).max(1);

@@ -69,8 +69,7 @@ use serde::{Deserialize, Serialize};
 use wide::{CmpLt, CmpNe, f32x4};
 
 use crate::columns::{LANES, flat, grouped, load};
-use crate::components::{Age, EffectId, Position, PreviousPosition, Velocity};
-use crate::effect::EffectTable;
+use crate::components::{Age, EffectId, PerEffect, Position, PreviousPosition, Velocity};
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::plan::IntegrationPasses;
 use crate::validate::Validator;
@@ -302,6 +301,36 @@ fn axis_lanes(n: Vec3) -> Option<[(f32x4, f32x4); 3]> {
     Some([reg(0), reg(1), reg(2)])
 }
 
+/// The collide stage's data of one effect (kept in [`PerEffect<CollideParams>`]), compiled by
+/// [`CollideParams::compile`] when the effect is spawned or reloaded.
+#[derive(Clone, Debug)]
+pub struct CollideParams {
+    /// The effect's own colliders.
+    pub colliders: ColliderSet,
+    /// Detection mode, impact cap, collision time step, events.
+    pub collision: CollisionSettings,
+    /// Whether the velocity the effect's integrator stores after a step is the step's average
+    /// velocity `(x(t + dt) - x(t)) / dt` (the response then acts on it directly).
+    pub velocity_is_average: bool,
+}
+
+impl CollideParams {
+    /// Compiles the effect's colliders and collision settings; `velocity_is_average`: what
+    /// the integrator says of its velocity ([`crate::Integrator::velocity_is_average`]).
+    #[must_use]
+    pub fn compile(
+        colliders: &[ColliderSettings],
+        collision: CollisionSettings,
+        velocity_is_average: bool,
+    ) -> Self {
+        Self {
+            colliders: compile_colliders(colliders),
+            collision,
+            velocity_is_average,
+        }
+    }
+}
+
 /// What the collide stage needs of one effect in the current substep, worked out once per run
 /// of its particles (they sit together in their table) rather than once per particle.
 #[derive(Clone, Copy)]
@@ -323,7 +352,7 @@ struct EffectPlan<'a> {
 impl<'a> EffectPlan<'a> {
     fn new(
         effect: EffectId,
-        params: Option<&'a crate::effect::EffectParams>,
+        params: Option<&'a CollideParams>,
         passes: &IntegrationPasses,
         world: &'a ColliderSet,
     ) -> Self {
@@ -354,7 +383,7 @@ impl<'a> EffectPlan<'a> {
         }
         plan.sets = Some((&params.colliders, world));
         plan.dt = dt;
-        plan.velocity_is_average = params.integrator.velocity_is_average();
+        plan.velocity_is_average = params.velocity_is_average;
         plan.collision = params.collision;
         let static_planes = params.colliders.colliders().iter().all(|c| {
             matches!(c.shape, shapes::Shape::Plane(_))
@@ -401,7 +430,7 @@ pub fn collide_particles(
         &EffectId,
     )>,
     mut ages: Query<&mut Age>,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<CollideParams>>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
     world: Res<WorldColliders>,
@@ -411,11 +440,7 @@ pub fn collide_particles(
     let table = &*table;
     let passes = &*passes;
     let world_set = &world.set;
-    if world_set.is_empty()
-        && table
-            .iter()
-            .all(|(_, slot)| slot.params.colliders.is_empty())
-    {
+    if world_set.is_empty() && table.iter().all(|(_, p)| p.colliders.is_empty()) {
         return;
     }
     let found_ref = &*found;
@@ -431,7 +456,7 @@ pub fn collide_particles(
             let mut scratch = Vec::new();
             let mut local = CollideScratch::default();
             for_each_run(effects, |e, run| {
-                let plan = EffectPlan::new(e, table.params(e), passes, world_set);
+                let plan = EffectPlan::new(e, table.get(e), passes, world_set);
                 let Some((own, world)) = plan.sets else {
                     return;
                 };

@@ -1,15 +1,15 @@
 //! The stability advisor on live state: the stiffest rates of an effect's particles and spring
 //! networks, the verdict at the simulation's step ([`effect_stability`]), and attaching a
 //! network to an effect only when its integrator stays stable with it. Above every stage: it
-//! reads the compiled table, the particles and the networks; the step driver plans substeps
+//! reads the integrate stage's compiled data, the particles and the networks; the step driver plans substeps
 //! with [`network_rates`] and [`live_rates`].
 
 use bevy_ecs::prelude::*;
 
 use crate::clock::SimClock;
+use crate::components::PerEffect;
 use crate::components::{CrossSection, EffectId, Mass};
-use crate::effect::EffectTable;
-use crate::integrate::StiffnessRates;
+use crate::integrate::{IntegrateParams, StiffnessRates};
 use crate::network::{NetworkError, SpringNetwork, SpringNode, attach_spring_network_unchecked};
 
 /// The stiffest rates each live effect's particles have now, by effect index: the effect's
@@ -96,14 +96,15 @@ fn settings_coefficients(settings: &crate::effect::EffectSettings) -> (f64, f64,
 /// cross-section s) and spring damping C, so a particle's damping rate is (s D + C) / m.
 fn effect_coefficients(world: &World) -> Vec<Option<(f64, f64, f64)>> {
     {
-        let table = world.resource::<EffectTable>();
+        let table = world.resource::<PerEffect<IntegrateParams>>();
         (0..table.id_bound())
             .map(|i| {
-                table.params(EffectId(i as u32)).map(|p| {
+                table.get(EffectId(i as u32)).map(|p| {
+                    let f = &p.declared;
                     (
-                        f64::from(p.forces.stiffness),
-                        f64::from(p.forces.drag) + f64::from(p.fields.wind_drag()),
-                        f64::from(p.forces.damping),
+                        f64::from(f.stiffness),
+                        f64::from(f.drag) + f64::from(f.wind_drag),
+                        f64::from(f.damping),
                     )
                 })
             })

@@ -1,11 +1,19 @@
-//! Effects: the settings that act on a group of particles, and the per-step table the stage
-//! systems read them from.
+//! Effects: the settings that act on a group of particles, composed from every stage's own
+//! settings, checked by the advisor, and compiled by each stage into its own table.
 //!
 //! An effect is an entity with an [`Effect`] (its [`EffectSettings`]) and an [`EffectId`].
 //! Particles and emitters carry the same `EffectId`. Several effects live in one world, each
 //! with its own settings. Settings are replaced at run time (hot reload) with
 //! [`Effect::set_settings`], which validates them first; the particles stay, and the emit stage
-//! recompiles the effect's entry in [`EffectTable`] on the next step.
+//! recompiles the effect on the next step ([`sync_effect_table`]).
+//!
+//! This module owns no stage's data. When an effect is spawned or its settings change, it asks
+//! each stage to compile its part ([`EffectParams`]) and hands it to that stage's
+//! [`PerEffect`] table: the census's [`Population`], [`EmitParams`], [`ForceParams`] (and the
+//! queued structures), the fields' [`CompiledFields`], [`IntegrateParams`] (and a fresh
+//! [`SolverStats`]), [`CollideParams`]. A stage reads only its own table (and the census and
+//! step plan below it). [`EffectRegistry`] maps ids to effect entities; [`EffectStats`]
+//! composes the census's and the solver's counters.
 
 pub mod advisor;
 
@@ -14,13 +22,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::budget::Budget;
 pub use crate::clock::{DEFAULT_DT, MAX_DT, MIN_DT};
-use crate::collide::{ColliderSet, ColliderSettings, CollisionSettings, compile_colliders};
-use crate::components::EffectId;
-use crate::emit::EmitterSettings;
+use crate::collide::{CollideParams, ColliderSettings, CollisionSettings};
+use crate::components::{Census, EffectId, PerEffect, Population, PopulationCounts};
+use crate::emit::{EmitParams, EmitterSettings};
 use crate::fields::{CompiledFields, FieldSettings};
-use crate::forces::{ForceSettings, LinearForces};
+use crate::forces::structures::PendingStructures;
+use crate::forces::{ForceParams, ForceSettings, LinearForces};
+pub use crate::integrate::SolverStats;
 use crate::integrate::{
-    Integrator, Limit, Scheme, SolverSettings, StepLimits, StiffnessRates, Substeps,
+    IntegrateParams, IntegrateSettings, Integrator, Limit, SolverSettings, StepLimits,
+    StiffnessRates, Substeps,
 };
 use crate::validate::{ValidationErrors, Validator};
 
@@ -622,59 +633,9 @@ impl Effect {
     }
 }
 
-/// Counters of an effect's integrator solves. A step that could not converge is accepted and
-/// counted here, never silently.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct SolverStats {
-    /// Force passes run after the first one of each (sub)step, in total.
-    pub extra_force_passes: u64,
-    /// Particle (or network) steps accepted at the Newton iteration cap without reaching the
-    /// tolerance.
-    pub unconverged: u64,
-    /// Most Newton iterations a particle needed in the last pass that finished one.
-    pub last_iterations: u32,
-    /// Largest relative Newton residual accepted in the last pass that finished a particle.
-    pub last_residual: f32,
-    /// Conjugate-gradient solves.
-    pub cg_solves: u64,
-    /// Conjugate-gradient iterations, in total.
-    pub cg_iterations: u64,
-    /// Conjugate-gradient solves that stopped at their cap above the tolerance.
-    pub cg_unconverged: u64,
-    /// Largest relative conjugate-gradient residual of the last pass that ran one.
-    pub last_cg_residual: f32,
-    /// Substeps of the last step.
-    pub substeps: u32,
-    /// Steps whose automatic substeps could not reach a stable substep (the method is stable
-    /// at no step, or `max` substeps are too few): the step ran, likely diverging.
-    pub unstable_steps: u64,
-    /// Particle (or network) steps where Newton stopped because its correction fell below the
-    /// f32 resolution of the state, with the residual still above the tolerance (stiff
-    /// springs: the residual is then round-off).
-    pub resolution_stops: u64,
-}
-
-impl SolverStats {
-    pub(crate) fn record(&mut self, t: &crate::integrate::solve::Tally, pass: u32) {
-        if pass > 1 {
-            self.extra_force_passes += 1;
-        }
-        self.unconverged += u64::from(t.unconverged);
-        self.resolution_stops += u64::from(t.resolution_stops);
-        if t.iterations > 0 || t.residual > 0.0 {
-            self.last_iterations = t.iterations;
-            self.last_residual = t.residual;
-        }
-        self.cg_solves += u64::from(t.cg_solves);
-        self.cg_iterations += u64::from(t.cg_iterations);
-        self.cg_unconverged += u64::from(t.cg_unconverged);
-        if t.cg_solves > 0 {
-            self.last_cg_residual = t.cg_residual;
-        }
-    }
-}
-
-/// Counters of one effect, kept by the emit, integrate and lifecycle stages.
+/// Counters of one effect, composed from the stages that keep them: the census's
+/// ([`PopulationCounts`], kept by the emit and lifecycle stages and the census hooks) and the
+/// integrate stage's ([`SolverStats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EffectStats {
     /// Particles alive after the last stage that changed the count.
@@ -704,163 +665,122 @@ pub struct EffectStats {
 }
 
 impl EffectStats {
+    /// The counters of the census and of the integrate stage, side by side.
+    #[must_use]
+    pub fn compose(counts: PopulationCounts, solver: SolverStats) -> Self {
+        Self {
+            alive: counts.alive,
+            spawned: counts.spawned,
+            expired: counts.expired,
+            culled: counts.culled,
+            invalid: counts.invalid,
+            removed_by_game: counts.removed_by_game,
+            refused: counts.refused,
+            refused_budget: counts.refused_budget,
+            solver,
+        }
+    }
+
     /// All particles despawned for any reason: between steps `spawned - despawned() == alive`.
     #[must_use]
     pub fn despawned(&self) -> u64 {
         self.expired + self.culled + self.invalid + self.removed_by_game
     }
+
+    /// The live counters of effect `id` in `world`, if it is live.
+    #[must_use]
+    pub fn of(world: &World, id: EffectId) -> Option<Self> {
+        let counts = world.get_resource::<Census>()?.get(id)?.counts;
+        let solver = world
+            .get_resource::<PerEffect<SolverStats>>()
+            .and_then(|s| s.get(id).copied())
+            .unwrap_or_default();
+        Some(Self::compose(counts, solver))
+    }
 }
 
-/// An effect's settings compiled for the per-particle systems.
+/// An effect's settings compiled, each stage's part by that stage's own compile function. The
+/// effect module hands each part to its stage's table when the effect is spawned or reloaded;
+/// this composed value is what a caller outside the pipeline (the bench's reference loop, a
+/// test) compiles an effect into.
 #[derive(Clone, Debug)]
 pub struct EffectParams {
-    /// Time integrator.
-    pub integrator: Integrator,
-    /// The integrator in the uniform form the integrate stage runs.
-    pub scheme: Scheme,
-    /// Solver tolerances.
-    pub solver: SolverSettings,
-    /// Substeps.
-    pub substeps: Substeps,
-    /// Compensated state updates.
-    pub compensated: bool,
-    /// The step the effect is authored for (s).
-    pub dt: f64,
-    /// Stiffest rates of the settings' own forces.
-    pub rates: StiffnessRates,
-    /// Last stable limit computed (for automatic substeps).
-    pub stable_cache: Option<(StiffnessRates, Limit)>,
-    /// Capacity (particles).
-    pub capacity: u32,
-    /// The force stage's forces in linear form `F = m g - D v + D w`.
-    pub forces: LinearForces,
-    /// Point gravity wells.
-    pub point_gravity: Vec<crate::forces::PointGravity>,
-    /// Repulsion forces from the colliders.
-    pub repulsion: Vec<crate::forces::penalty::PenaltyForm>,
-    /// Mutual gravity between the effect's particles, if any.
-    pub mutual_gravity: Option<crate::forces::MutualGravitySettings>,
-    /// Velocity fields with their noise generators built.
+    /// The census's part: capacity and whether particles carry the solve state.
+    pub population: Population,
+    /// The emit stage's ([`EmitParams::compile`]).
+    pub emit: EmitParams,
+    /// The force stage's ([`ForceParams::compile`]).
+    pub forces: ForceParams,
+    /// The advect stage's ([`CompiledFields::compile_with_colliders`]).
     pub fields: CompiledFields,
-    /// The effect's own colliders.
-    pub colliders: ColliderSet,
-    /// Detection mode, impact cap, collision time step, events.
-    pub collision: CollisionSettings,
-    /// Whether the effect's particles carry the integrate stage's solve state
-    /// ([`crate::integrate::needs_solve_state`]).
-    pub solve_state: bool,
+    /// The integrate stage's ([`IntegrateParams::compile`]).
+    pub integrate: IntegrateParams,
+    /// The collide stage's ([`CollideParams::compile`]).
+    pub collide: CollideParams,
 }
 
 impl EffectParams {
-    /// The stable-step limit of the integrator at `rates`, cached for the last rates asked.
-    pub fn cached_stable_limit(&mut self, rates: StiffnessRates) -> Limit {
-        match self.stable_cache {
-            Some((r, limit)) if r == rates => limit,
-            _ => {
-                let limit = self.integrator.step_limits(rates).stable;
-                self.stable_cache = Some((rates, limit));
-                limit
-            }
+    /// Compiles validated settings; `previous`: the integrate stage's entry of the same
+    /// effect before a hot reload.
+    #[must_use]
+    pub fn compile_after(settings: &EffectSettings, previous: Option<&IntegrateParams>) -> Self {
+        let fields = CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders);
+        let collide = CollideParams::compile(
+            &settings.colliders,
+            settings.collision,
+            settings.integrator.velocity_is_average(),
+        );
+        let forces = ForceParams::compile(&settings.forces, &collide.colliders);
+        let integrate = IntegrateParams::compile(
+            &IntegrateSettings {
+                integrator: settings.integrator,
+                solver: settings.solver,
+                substeps: settings.substeps,
+                compensated: settings.compensated,
+                dt: settings.dt,
+                collision_steps: settings.collision.dt_collision.is_some(),
+            },
+            settings.stiffness_rates(),
+            forces.linear.declared(fields.wind_drag()),
+            previous,
+        );
+        Self {
+            population: Population {
+                capacity: settings.capacity,
+                solve_state: integrate.solve_state,
+                counts: PopulationCounts::default(),
+            },
+            emit: EmitParams::compile(&settings.emitters, settings.seed),
+            forces,
+            fields,
+            integrate,
+            collide,
         }
     }
 
     /// Compiles validated settings.
     #[must_use]
     pub fn compile(settings: &EffectSettings) -> Self {
-        Self {
-            integrator: settings.integrator,
-            scheme: Scheme::of(settings.integrator),
-            solver: settings.solver,
-            substeps: settings.substeps,
-            compensated: settings.compensated,
-            dt: settings.dt,
-            rates: settings.stiffness_rates(),
-            stable_cache: None,
-            capacity: settings.capacity,
-            forces: LinearForces::compile(&settings.forces),
-            point_gravity: settings
-                .forces
-                .iter()
-                .filter_map(|f| match f {
-                    ForceSettings::PointGravity(p) => Some(*p),
-                    _ => None,
-                })
-                .collect(),
-            mutual_gravity: settings.forces.iter().find_map(|f| match f {
-                ForceSettings::MutualGravity(g) => Some(*g),
-                _ => None,
-            }),
-            repulsion: settings
-                .forces
-                .iter()
-                .filter_map(|f| match f {
-                    ForceSettings::Repulsion(p) => Some(*p),
-                    _ => None,
-                })
-                .collect(),
-            fields: CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders),
-            colliders: compile_colliders(&settings.colliders),
-            collision: settings.collision,
-            solve_state: settings.needs_solve_state(),
-        }
+        Self::compile_after(settings, None)
     }
 }
 
-/// One effect's entry in the table.
-#[derive(Debug)]
-pub struct EffectSlot {
-    /// The effect entity.
-    pub entity: Entity,
-    /// Compiled settings.
-    pub params: EffectParams,
-    /// Counters.
-    pub stats: EffectStats,
-    /// Set by a hot reload that switched between a staggered and a whole-step integrator: the
-    /// particles' velocities are converted at the next emit stage
-    /// ([`crate::integrate::convert_staggered_velocities`]). `Some(true)`: now staggered.
-    pub staggering_changed: Option<bool>,
-    /// The [`Effect`]'s generation the parameters were compiled from.
-    generation: u64,
-}
-
-/// Dense per-effect table, indexed by [`EffectId`]: what the per-particle systems read.
-///
-/// Rebuilt for an effect when its [`Effect`] changes; emptied when the effect entity is gone
-/// (its final counters stay readable in [`EffectTable::retired`]).
+/// Which entity each effect id belongs to, and the settings generation its stages' entries
+/// were compiled from: the effect module's own table (no stage reads it).
 #[derive(Resource, Debug, Default)]
-pub struct EffectTable {
-    slots: Vec<Option<EffectSlot>>,
+pub struct EffectRegistry {
+    slots: PerEffect<Registered>,
     retired: Vec<(EffectId, EffectStats)>,
     next_id: u32,
 }
 
-impl EffectTable {
-    /// Compiles `effect` into its slot, keeping the counters of the same effect entity's
-    /// earlier entry.
-    fn compile_slot(&mut self, id: EffectId, entity: Entity, effect: &Effect) {
-        let i = id.index();
-        if i >= self.slots.len() {
-            self.slots.resize_with(i + 1, || None);
-        }
-        let old = self.slots[i].take();
-        let params = EffectParams::compile(effect.settings());
-        let staggered = params.integrator.is_staggered();
-        let staggering_changed = old
-            .as_ref()
-            .filter(|o| o.entity == entity && o.params.integrator.is_staggered() != staggered)
-            .map(|_| staggered);
-        self.slots[i] = Some(EffectSlot {
-            entity,
-            params,
-            stats: old
-                .filter(|o| o.entity == entity)
-                .map(|s| s.stats)
-                .unwrap_or_default(),
-            staggering_changed,
-            generation: effect.generation,
-        });
-    }
+#[derive(Clone, Copy, Debug)]
+struct Registered {
+    entity: Entity,
+    generation: u64,
+}
 
+impl EffectRegistry {
     /// Reserves a new effect id.
     pub fn allocate_id(&mut self) -> EffectId {
         let id = EffectId(self.next_id);
@@ -868,52 +788,21 @@ impl EffectTable {
         id
     }
 
-    /// The compiled settings of a live effect.
+    /// The entity of a live effect.
     #[must_use]
-    #[inline]
-    pub fn params(&self, id: EffectId) -> Option<&EffectParams> {
-        self.slot(id).map(|s| &s.params)
-    }
-
-    /// The slot of a live effect.
-    #[must_use]
-    #[inline]
-    pub fn slot(&self, id: EffectId) -> Option<&EffectSlot> {
-        self.slots.get(id.index()).and_then(Option::as_ref)
-    }
-
-    /// The slot of a live effect, mutably.
-    #[inline]
-    pub fn slot_mut(&mut self, id: EffectId) -> Option<&mut EffectSlot> {
-        self.slots.get_mut(id.index()).and_then(Option::as_mut)
+    pub fn entity(&self, id: EffectId) -> Option<Entity> {
+        self.slots.get(id).map(|r| r.entity)
     }
 
     /// Whether the effect is live.
     #[must_use]
     pub fn is_live(&self, id: EffectId) -> bool {
-        self.slot(id).is_some()
-    }
-
-    /// Counters of a live effect.
-    #[must_use]
-    pub fn stats(&self, id: EffectId) -> Option<EffectStats> {
-        self.slot(id).map(|s| s.stats)
+        self.slots.contains(id)
     }
 
     /// Live effects, in id order.
-    pub fn iter(&self) -> impl Iterator<Item = (EffectId, &EffectSlot)> {
-        self.slots
-            .iter()
-            .enumerate()
-            .filter_map(|(i, s)| s.as_ref().map(|s| (EffectId(i as u32), s)))
-    }
-
-    /// Live effects, in id order, mutably.
-    pub fn iter_mut(&mut self) -> impl Iterator<Item = (EffectId, &mut EffectSlot)> {
-        self.slots
-            .iter_mut()
-            .enumerate()
-            .filter_map(|(i, s)| s.as_mut().map(|s| (EffectId(i as u32), s)))
+    pub fn ids(&self) -> impl Iterator<Item = EffectId> + '_ {
+        self.slots.iter().map(|(id, _)| id)
     }
 
     /// Final counters of effects whose entity was despawned.
@@ -921,40 +810,125 @@ impl EffectTable {
     pub fn retired(&self) -> &[(EffectId, EffectStats)] {
         &self.retired
     }
-
-    /// Number of id slots (live or not): a bound for dense per-effect arrays.
-    #[must_use]
-    pub fn id_bound(&self) -> usize {
-        self.slots.len()
-    }
 }
 
-/// First system of the emit stage: compiles the settings of new and changed effects into the
-/// table and retires the entries of effects whose entity is gone.
-pub fn sync_effect_table(
-    mut table: ResMut<EffectTable>,
-    effects: Query<(Entity, &EffectId, &Effect)>,
+/// Creates the effect registry and every stage's per-effect table in `world` (those it lacks).
+pub fn init_tables(world: &mut World) {
+    world.init_resource::<EffectRegistry>();
+    world.init_resource::<Census>();
+    world.init_resource::<PerEffect<EmitParams>>();
+    world.init_resource::<PerEffect<PendingStructures>>();
+    world.init_resource::<PerEffect<ForceParams>>();
+    world.init_resource::<PerEffect<CompiledFields>>();
+    world.init_resource::<PerEffect<IntegrateParams>>();
+    world.init_resource::<PerEffect<SolverStats>>();
+    world.init_resource::<PerEffect<CollideParams>>();
+}
+
+/// Compiles `settings` and hands each stage its part, for effect `id` of `entity`. Counters
+/// are kept when the same entity's effect is recompiled (a reload), and start at zero for a
+/// new one, which also queues its structures.
+fn install(
+    world: &mut World,
+    id: EffectId,
+    entity: Entity,
+    generation: u64,
+    settings: &EffectSettings,
 ) {
-    let mut seen = vec![false; table.slots.len()];
-    for (entity, &id, effect) in &effects {
-        let i = id.index();
-        if i >= table.slots.len() {
-            table.slots.resize_with(i + 1, || None);
-            seen.resize(i + 1, false);
-        }
-        seen[i] = true;
-        let stale = match &table.slots[i] {
-            Some(slot) => slot.entity != entity || slot.generation != effect.generation,
-            None => true,
-        };
-        if stale {
-            table.compile_slot(id, entity, effect);
+    init_tables(world);
+    let fresh = world.resource::<EffectRegistry>().entity(id) != Some(entity);
+    let previous = if fresh {
+        None
+    } else {
+        world
+            .resource::<PerEffect<IntegrateParams>>()
+            .get(id)
+            .cloned()
+    };
+    let mut params = EffectParams::compile_after(settings, previous.as_ref());
+    if fresh {
+        world
+            .resource_mut::<PerEffect<PendingStructures>>()
+            .insert(id, PendingStructures(settings.structures.clone()));
+        world
+            .resource_mut::<PerEffect<SolverStats>>()
+            .insert(id, SolverStats::default());
+    } else if let Some(old) = world.resource::<Census>().get(id) {
+        params.population.counts = old.counts;
+    }
+    world.resource_mut::<Census>().insert(id, params.population);
+    world
+        .resource_mut::<PerEffect<EmitParams>>()
+        .insert(id, params.emit);
+    world
+        .resource_mut::<PerEffect<ForceParams>>()
+        .insert(id, params.forces);
+    world
+        .resource_mut::<PerEffect<CompiledFields>>()
+        .insert(id, params.fields);
+    world
+        .resource_mut::<PerEffect<IntegrateParams>>()
+        .insert(id, params.integrate);
+    world
+        .resource_mut::<PerEffect<CollideParams>>()
+        .insert(id, params.collide);
+    world
+        .resource_mut::<EffectRegistry>()
+        .slots
+        .insert(id, Registered { entity, generation });
+}
+
+/// Empties every stage's entry of effect `id`, keeping its final counters in
+/// [`EffectRegistry::retired`].
+fn retire(world: &mut World, id: EffectId) {
+    let stats = EffectStats::of(world, id).unwrap_or_default();
+    world.resource_mut::<Census>().remove(id);
+    world.resource_mut::<PerEffect<EmitParams>>().remove(id);
+    world
+        .resource_mut::<PerEffect<PendingStructures>>()
+        .remove(id);
+    world.resource_mut::<PerEffect<ForceParams>>().remove(id);
+    world.resource_mut::<PerEffect<CompiledFields>>().remove(id);
+    world
+        .resource_mut::<PerEffect<IntegrateParams>>()
+        .remove(id);
+    world.resource_mut::<PerEffect<SolverStats>>().remove(id);
+    world.resource_mut::<PerEffect<CollideParams>>().remove(id);
+    let mut registry = world.resource_mut::<EffectRegistry>();
+    registry.slots.remove(id);
+    registry.retired.push((id, stats));
+}
+
+/// First system of the emit stage: asks each stage to compile its part of new and changed
+/// effects ([`EffectParams`]), and empties the entries of effects whose entity is gone.
+pub fn sync_effect_table(world: &mut World) {
+    init_tables(world);
+    let mut live = world.query::<(Entity, &EffectId, &Effect)>();
+    let mut seen = Vec::new();
+    let mut stale = Vec::new();
+    {
+        let registry = world.resource::<EffectRegistry>();
+        for (entity, &id, effect) in live.iter(world) {
+            seen.push(id);
+            let current = registry
+                .slots
+                .get(id)
+                .is_some_and(|r| r.entity == entity && r.generation == effect.generation);
+            if !current {
+                stale.push((id, entity, effect.generation, effect.settings.clone()));
+            }
         }
     }
-    for (i, seen) in seen.into_iter().enumerate() {
-        if !seen && let Some(slot) = table.slots[i].take() {
-            table.retired.push((EffectId(i as u32), slot.stats));
-        }
+    let gone: Vec<EffectId> = world
+        .resource::<EffectRegistry>()
+        .ids()
+        .filter(|id| !seen.contains(id))
+        .collect();
+    for id in gone {
+        retire(world, id);
+    }
+    for (id, entity, generation, settings) in stale {
+        install(world, id, entity, generation, &settings);
     }
 }
 
@@ -971,13 +945,12 @@ pub fn spawn_effect(
         settings,
         generation: next_generation(),
     };
-    let id = world.get_resource_or_init::<EffectTable>().allocate_id();
+    init_tables(world);
+    let id = world.resource_mut::<EffectRegistry>().allocate_id();
     let entity = world.spawn(id).id();
-    // The table entry exists from the start: stats, and particles the game spawns into the
+    // The stages' entries exist from the start: stats, and particles the game spawns into the
     // effect before its first step, are counted.
-    world
-        .resource_mut::<EffectTable>()
-        .compile_slot(id, entity, &effect);
+    install(world, id, entity, effect.generation, &effect.settings);
     world.entity_mut(entity).insert(effect);
     Ok((entity, id))
 }

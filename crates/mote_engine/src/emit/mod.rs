@@ -28,8 +28,7 @@ use rand_pcg::Pcg32;
 use serde::{Deserialize, Serialize};
 
 use crate::clock::SimClock;
-use crate::components::{EffectId, ParticleBundle};
-use crate::effect::{Effect, EffectTable};
+use crate::components::{Census, EffectId, ParticleBundle, PerEffect};
 use crate::validate::Validator;
 
 pub use crate::clock::TIME_SLACK;
@@ -263,25 +262,50 @@ fn stream_seed(seed: u64, index: u32) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The emit stage's data of one effect, compiled from its settings when it is spawned or
+/// reloaded (kept in [`PerEffect<EmitParams>`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EmitParams {
+    /// The effect's emitters, by index.
+    pub emitters: Vec<EmitterSettings>,
+    /// The effect's seed (each emitter's random stream is drawn from it and its index).
+    pub seed: u64,
+    /// Set by a compile, cleared when [`sync_emitters`] has brought the emitter entities in
+    /// step.
+    pub fresh: bool,
+}
+
+impl EmitParams {
+    /// The emit stage's part of an effect's settings.
+    #[must_use]
+    pub fn compile(emitters: &[EmitterSettings], seed: u64) -> Self {
+        Self {
+            emitters: emitters.to_vec(),
+            seed,
+            fresh: true,
+        }
+    }
+}
+
 /// Keeps emitter entities in step with their effect's settings: on a change (spawn or hot
 /// reload) existing emitters take the new settings by index, keeping their state; new ones are
 /// spawned and surplus ones despawned. Emitters of a despawned effect are despawned.
 pub fn sync_emitters(
     mut commands: Commands,
-    effects: Query<(&EffectId, Ref<Effect>)>,
+    mut table: ResMut<PerEffect<EmitParams>>,
     mut emitters: Query<(Entity, &mut Emitter)>,
-    table: Res<EffectTable>,
 ) {
     for (entity, emitter) in &emitters {
-        if !table.is_live(emitter.effect) {
+        if !table.contains(emitter.effect) {
             commands.entity(entity).despawn();
         }
     }
-    for (&id, effect) in &effects {
-        if !effect.is_changed() {
+    for (id, params) in table.iter_mut() {
+        if !params.fresh {
             continue;
         }
-        let wanted = &effect.settings().emitters;
+        params.fresh = false;
+        let wanted = &params.emitters;
         let mut present = vec![false; wanted.len()];
         for (entity, mut emitter) in &mut emitters {
             if emitter.effect != id {
@@ -306,7 +330,7 @@ pub fn sync_emitters(
                         index,
                         settings: settings.clone(),
                     },
-                    EmitterState::new(effect.settings().seed, index),
+                    EmitterState::new(params.seed, index),
                 ));
             }
         }
@@ -318,7 +342,7 @@ pub fn sync_emitters(
 pub fn emit_particles(
     mut commands: Commands,
     mut emitters: Query<(&Emitter, &mut EmitterState)>,
-    mut table: ResMut<EffectTable>,
+    mut census: ResMut<Census>,
     mut ids: ResMut<ParticleIdAllocator>,
     clock: Res<SimClock>,
     budget: Option<Res<crate::budget::Budget>>,
@@ -326,7 +350,7 @@ pub fn emit_particles(
     let dt = clock.dt;
     let budget = budget.map(|b| *b).unwrap_or_default();
     // The budget's room: particles alive in all effects, and spawns left in this step.
-    let alive: u64 = table.iter().map(|(_, s)| u64::from(s.stats.alive)).sum();
+    let alive: u64 = census.iter().map(|(_, p)| u64::from(p.counts.alive)).sum();
     let mut room_alive = u64::from(budget.max_particles).saturating_sub(alive);
     let mut room_step = u64::from(budget.max_spawn_per_step);
     let mut pending: Vec<u64> = Vec::new();
@@ -337,7 +361,7 @@ pub fn emit_particles(
     let mut batch = Vec::new();
     let mut solving = Vec::new();
     for (emitter, mut state) in order {
-        let Some(slot) = table.slot_mut(emitter.effect) else {
+        let Some(population) = census.get_mut(emitter.effect) else {
             continue;
         };
         let start = state.elapsed;
@@ -362,18 +386,19 @@ pub fn emit_particles(
         if pending.len() <= emitter.effect.index() {
             pending.resize(emitter.effect.index() + 1, 0);
         }
-        let capacity = u64::from(slot.params.capacity);
+        let capacity = u64::from(population.capacity);
         let room = capacity
-            .saturating_sub(u64::from(slot.stats.alive))
+            .saturating_sub(u64::from(population.counts.alive))
             .saturating_sub(pending[emitter.effect.index()]);
         let fits = due.min(room);
         let n = fits.min(room_alive).min(room_step);
         room_alive -= n;
         room_step -= n;
         state.refused = state.refused.saturating_add(due - n);
-        slot.stats.refused = slot.stats.refused.saturating_add(due - fits);
-        slot.stats.refused_budget = slot.stats.refused_budget.saturating_add(fits - n);
-        let solve_state = slot.params.solve_state;
+        let counts = &mut population.counts;
+        counts.refused = counts.refused.saturating_add(due - fits);
+        counts.refused_budget = counts.refused_budget.saturating_add(fits - n);
+        let solve_state = population.solve_state;
         for _ in 0..n {
             let (x, v, m, life, s) = emitter.settings.sample_particle(&mut state.rng);
             let particle = ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)

@@ -50,8 +50,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::clock::SimClock;
 use crate::collide::ColliderSettings;
-use crate::components::{CrossSection, EffectId, Force, Position, Velocity};
-use crate::effect::EffectTable;
+use crate::components::{CrossSection, EffectId, Force, PerEffect, Position, Velocity};
 use crate::forces::drag_force;
 use crate::parallel::{Parallelism, for_each_table, par_for_slices};
 use crate::plan::{IntegrationPasses, PassStatus};
@@ -572,15 +571,14 @@ pub fn apply_velocity_fields(
         &CrossSection,
         &EffectId,
     )>,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<CompiledFields>>,
     passes: Res<IntegrationPasses>,
     clock: Res<SimClock>,
     par: Res<Parallelism>,
 ) {
     let (time, substep) = (clock.time, f64::from(passes.substep));
     let mut plans: Vec<Option<AdvectPlan>> = vec![None; table.id_bound()];
-    for (id, slot) in table.iter() {
-        let fields = &slot.params.fields;
+    for (id, fields) in table.iter() {
         let (Some(ep), Some(plan)) = (passes.effect(id.index()), plans.get_mut(id.index())) else {
             continue;
         };
@@ -646,10 +644,10 @@ pub fn apply_velocity_fields(
 }
 
 /// Emit stage: re-bakes the baked fields of each effect that are due at the step's start
-/// ([`Sampling::Baked`]'s `refresh`). Reads the clock; writes the effect table's fields.
-pub fn refresh_baked_fields(mut table: ResMut<EffectTable>, clock: Res<SimClock>) {
+/// ([`Sampling::Baked`]'s `refresh`). Reads the clock; writes the stage's compiled fields.
+pub fn refresh_baked_fields(mut table: ResMut<PerEffect<CompiledFields>>, clock: Res<SimClock>) {
     let t = clock.time;
-    for (_, slot) in table.iter_mut() {
-        slot.params.fields.refresh(t);
+    for (_, fields) in table.iter_mut() {
+        fields.refresh(t);
     }
 }

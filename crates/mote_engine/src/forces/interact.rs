@@ -7,7 +7,6 @@ use serde::{Deserialize, Serialize};
 
 use super::mutual::{MutualGravityMethod, mutual_gravity_forces};
 use crate::components::{EffectId, Force, Mass, ParticleId, Position};
-use crate::effect::EffectTable;
 use crate::plan::IntegrationPasses;
 use crate::validate::Validator;
 
@@ -56,13 +55,13 @@ pub struct MutualScratch {
 pub fn accumulate_mutual_gravity(
     particles: Query<(Entity, &ParticleId, &Position, &Mass, &EffectId)>,
     mut forces: Query<&mut Force>,
-    table: Res<EffectTable>,
+    table: Res<crate::components::PerEffect<super::ForceParams>>,
     passes: Res<IntegrationPasses>,
     mut scratch: Local<MutualScratch>,
 ) {
     let effects: Vec<(EffectId, MutualGravitySettings)> = table
         .iter()
-        .filter_map(|(id, slot)| slot.params.mutual_gravity.map(|g| (id, g)))
+        .filter_map(|(id, p)| p.mutual_gravity.map(|g| (id, g)))
         .filter(|(id, _)| passes.wants_forces(id.index()))
         .collect();
     if effects.is_empty() {

@@ -26,8 +26,6 @@ pub mod penalty;
 mod point_gravity;
 pub mod structures;
 
-/// Attaching a network checks its effect's stability: it lives with the advisor.
-pub use crate::effect::advisor::attach_spring_network;
 pub use crate::network::attach_spring_network_unchecked;
 pub use crate::network::spring::{
     SpringDamping, anchor_spring_force, critical_damping, critical_damping_pair, pair_spring_force,
@@ -49,9 +47,12 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::collide::ColliderSet;
+use crate::collide::shapes::PlaneShape;
 use crate::columns::{GROUP, LANES, flat, flat_mut, grouped, load, spread, store, tile};
+use crate::components::PerEffect;
 use crate::components::{CrossSection, EffectId, Force, Mass, Position, Velocity};
-use crate::effect::EffectTable;
+use crate::integrate::DeclaredForces;
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
 use crate::plan::IntegrationPasses;
 use crate::validate::Validator;
@@ -239,6 +240,21 @@ impl LinearForces {
         }
     }
 
+    /// What these forces declare to the integrate stage's implicit solves, with the summed
+    /// coupling `wind_drag` (kg/s) of the effect's wind fields.
+    #[must_use]
+    pub fn declared(&self, wind_drag: f32) -> DeclaredForces {
+        DeclaredForces {
+            gravity: self.gravity,
+            drag: self.drag,
+            drag_wind: self.drag_wind,
+            damping: self.damping,
+            stiffness: self.stiffness,
+            stiffness_anchor: self.stiffness_anchor,
+            wind_drag,
+        }
+    }
+
     /// `s D + C` (kg/s): the velocity coefficient for drag factor `s`.
     #[must_use]
     #[inline]
@@ -297,6 +313,56 @@ pub fn clear_forces(
     });
 }
 
+/// The force stage's data of one effect (kept in [`PerEffect<ForceParams>`]), compiled from
+/// its `forces` (and, for repulsion, its colliders) by [`ForceParams::compile`].
+#[derive(Clone, Debug, Default)]
+pub struct ForceParams {
+    /// The per-particle forces in linear form `F = m g - D v + D w ...`.
+    pub linear: LinearForces,
+    /// Point gravity wells.
+    pub point_gravity: Vec<PointGravity>,
+    /// Repulsion forces from the colliders.
+    pub repulsion: Vec<penalty::PenaltyForm>,
+    /// The planes of the effect's colliders, which repulsion pushes away from.
+    pub repulsion_planes: Vec<PlaneShape>,
+    /// Mutual gravity between the effect's particles, if any.
+    pub mutual_gravity: Option<MutualGravitySettings>,
+}
+
+impl ForceParams {
+    /// Compiles validated force settings; `colliders`: the effect's compiled colliders.
+    #[must_use]
+    pub fn compile(forces: &[ForceSettings], colliders: &ColliderSet) -> Self {
+        let repulsion: Vec<penalty::PenaltyForm> = forces
+            .iter()
+            .filter_map(|f| match f {
+                ForceSettings::Repulsion(p) => Some(*p),
+                _ => None,
+            })
+            .collect();
+        Self {
+            linear: LinearForces::compile(forces),
+            point_gravity: forces
+                .iter()
+                .filter_map(|f| match f {
+                    ForceSettings::PointGravity(p) => Some(*p),
+                    _ => None,
+                })
+                .collect(),
+            repulsion_planes: if repulsion.is_empty() {
+                Vec::new()
+            } else {
+                colliders.planes().copied().collect()
+            },
+            repulsion,
+            mutual_gravity: forces.iter().find_map(|f| match f {
+                ForceSettings::MutualGravity(g) => Some(*g),
+                _ => None,
+            }),
+        }
+    }
+}
+
 /// Accumulate-forces stage, built-in part: adds each effect's [`LinearForces`] (gravity, drag,
 /// springs to fixed points) and point gravity in one pass. Reads position, velocity and mass; writes force.
 pub fn accumulate_linear_forces(
@@ -308,7 +374,7 @@ pub fn accumulate_linear_forces(
         &CrossSection,
         &EffectId,
     )>,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<ForceParams>>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
 ) {
@@ -335,7 +401,7 @@ pub fn accumulate_linear_forces(
             data,
             |(forces, positions, velocities, masses, sections, effects)| {
                 for_each_run(effects, |e, run| {
-                    let Some(p) = table.params(e).filter(|_| passes.wants_forces(e.index())) else {
+                    let Some(p) = table.get(e).filter(|_| passes.wants_forces(e.index())) else {
                         return;
                     };
                     let (f, x) = (&mut forces[run.clone()], &positions[run.clone()]);
@@ -344,14 +410,14 @@ pub fn accumulate_linear_forces(
                         &masses[run.clone()],
                         &sections[run],
                     );
-                    p.forces.accumulate(f, x, v, m, s);
+                    p.linear.accumulate(f, x, v, m, s);
                     for well in &p.point_gravity {
                         for ((f, x), m) in f.iter_mut().zip(x).zip(m) {
                             f.0 += well.force(x.0, m.0);
                         }
                     }
                     for form in &p.repulsion {
-                        for plane in p.colliders.planes() {
+                        for plane in &p.repulsion_planes {
                             let n = plane.normal;
                             for ((f, x), v) in f.iter_mut().zip(x).zip(v) {
                                 f.0 += form.force(plane.signed_distance(x.0), v.0.dot(n), n);

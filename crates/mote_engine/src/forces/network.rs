@@ -80,10 +80,10 @@ pub fn accumulate_spring_forces(
 pub fn despawn_orphan_networks(
     mut commands: Commands,
     networks: Query<(Entity, &EffectId), With<SpringNetwork>>,
-    table: Res<crate::effect::EffectTable>,
+    census: Res<crate::components::Census>,
 ) {
     for (entity, effect) in &networks {
-        if !table.is_live(*effect) {
+        if !census.contains(*effect) {
             commands.entity(entity).despawn();
         }
     }

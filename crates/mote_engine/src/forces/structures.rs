@@ -11,7 +11,6 @@ use super::network::{Anchor, NetworkError, Spring, SpringNetwork};
 use crate::clock::SimClock;
 use crate::components::ParticleIdAllocator;
 use crate::components::{EffectId, ParticleBundle, Position};
-use crate::effect::EffectTable;
 use crate::network::attach_spring_network_unchecked;
 use crate::network::spring::SpringDamping;
 use crate::validate::Validator;
@@ -485,29 +484,37 @@ pub fn build_structure(
     Ok(Some(entity))
 }
 
-/// Marks an effect whose preset structures were built.
-#[derive(Component, Clone, Copy, Debug, Default)]
-pub struct StructuresBuilt;
+/// An effect's preset structures not built yet (kept in
+/// [`PerEffect<PendingStructures>`](crate::components::PerEffect)): queued when the effect is
+/// first spawned (a hot reload does not rebuild them), taken by [`spawn_structures`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PendingStructures(pub Vec<StructureSettings>);
 
-/// Emit stage: builds the preset structures of effects that have not built them yet (once per
-/// effect: a hot reload does not rebuild them).
+/// Emit stage: builds the queued preset structures of live effects ([`PendingStructures`]).
 pub fn spawn_structures(world: &mut World) {
-    let mut q = world
-        .query_filtered::<(Entity, &crate::effect::Effect, &EffectId), Without<StructuresBuilt>>();
-    let todo: Vec<(Entity, EffectId, Vec<StructureSettings>)> = q
-        .iter(world)
-        .map(|(e, effect, id)| (e, *id, effect.settings().structures.clone()))
-        .collect();
-    for (entity, id, structures) in todo {
-        if !world.resource::<EffectTable>().is_live(id) {
+    let Some(mut pending) =
+        world.get_resource_mut::<crate::components::PerEffect<PendingStructures>>()
+    else {
+        return;
+    };
+    if pending.is_empty() {
+        return;
+    }
+    let todo: Vec<(EffectId, PendingStructures)> = {
+        let ids: Vec<EffectId> = pending.iter().map(|(id, _)| id).collect();
+        ids.into_iter()
+            .filter_map(|id| pending.remove(id).map(|p| (id, p)))
+            .collect()
+    };
+    for (id, structures) in todo {
+        if !world.resource::<crate::components::Census>().contains(id) {
             continue;
         }
-        for s in &structures {
+        for s in &structures.0 {
             // Validated with the settings; a failure here would be a bug, not bad input.
             let built = build_structure(world, id, s);
             debug_assert!(built.is_ok(), "{built:?}");
         }
-        world.entity_mut(entity).insert(StructuresBuilt);
     }
 }
 

@@ -41,7 +41,7 @@
 //! springs' 3x3 blocks and is solved by preconditioned conjugate gradients ([`solve`]). A
 //! user force's own derivative is not known, so it enters the residual but not the matrix:
 //! Newton still converges to the exact step while that force is soft against the declared
-//! ones, and reports when it does not ([`SolverStats`](crate::effect::SolverStats)).
+//! ones, and reports when it does not ([`SolverStats`]).
 //!
 //! # Substeps
 //!
@@ -53,6 +53,7 @@ pub mod compensated;
 mod euler;
 pub mod limits;
 pub mod newmark;
+mod params;
 
 pub mod scheme;
 pub mod solve;
@@ -65,6 +66,7 @@ pub use crate::plan::{EffectPass, IntegrationPasses, PassStatus};
 pub use compensated::compensated_add;
 pub use euler::{forward_euler, symplectic_euler, symplectic_euler_position_first};
 pub use limits::{Limit, StepLimits, StiffnessRates};
+pub use params::{DeclaredForces, IntegrateParams, IntegrateSettings, SolverStats};
 pub use scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 pub use solve::{
     CgReport, NetworkSolve, PassTallies, admit_solve_state, conjugate_gradient,
@@ -224,7 +226,7 @@ pub struct SolverSettings {
     pub tolerance: f32,
     /// Most Newton iterations (force passes after the first) per step. Default 8. A step that
     /// runs out is accepted and counted in
-    /// [`SolverStats::unconverged`](crate::effect::SolverStats::unconverged).
+    /// [`SolverStats::unconverged`](SolverStats::unconverged).
     #[serde(default = "default_iterations")]
     pub max_iterations: u32,
     /// Conjugate gradients stop when the residual is below `cg_tolerance` times the
@@ -280,7 +282,7 @@ pub enum Substeps {
     /// The fewest substeps (at most `max`) whose length is below the integrator's stable
     /// limit for the effect's stiffest rates, times `safety` (in (0, 1]). A method stable at
     /// no step runs one substep; a step that stays unstable is counted in
-    /// [`SolverStats::unstable_steps`](crate::effect::SolverStats::unstable_steps).
+    /// [`SolverStats::unstable_steps`](SolverStats::unstable_steps).
     Auto {
         /// Most substeps per step, >= 1.
         max: u32,

@@ -8,15 +8,16 @@ use glam::{DMat3, DVec3, Vec3};
 
 use super::scheme::{ExplicitMethod, Finish, Scheme, SolveForm};
 use super::staggered::kick_length;
+use super::{IntegrateParams, SolverStats};
 use super::{
     LastStep, SolveScratch, compensated_add, forward_euler, staggered_symplectic_euler,
     symplectic_euler,
 };
 use crate::columns::{GROUP, LANES, flat, flat_mut, grouped, load, spread, store};
 use crate::components::{
-    CrossSection, EffectId, Force, Mass, ParticleId, Position, PreviousPosition, Velocity,
+    CrossSection, EffectId, Force, Mass, ParticleId, PerEffect, Position, PreviousPosition,
+    Velocity,
 };
-use crate::effect::{EffectParams, EffectTable};
 pub use crate::network::NetworkSolve;
 use crate::network::{SpringNetwork, SpringNode};
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
@@ -75,19 +76,19 @@ fn merge_into(total: &mut Vec<Tally>, local: &[Tally]) {
 /// The per-particle stiffness `K` (N/m) and damping `D` (kg/s) an effect's built-in forces
 /// declare: `dF/dx = -K I`, `dF/dv = -D I`.
 #[inline]
-fn declared_rates(p: &EffectParams, s: f32) -> (f32, f32) {
+fn declared_rates(p: &IntegrateParams, s: f32) -> (f32, f32) {
     (
-        p.forces.stiffness,
-        p.forces.drag_at(s) + s * p.fields.wind_drag(),
+        p.declared.stiffness,
+        p.declared.drag_at(s) + s * p.declared.wind_drag,
     )
 }
 
 /// The magnitude of the declared force terms at `(x, v)`, the scale the Newton residual is
 /// judged against (it holds the round-off of evaluating them).
 #[inline]
-fn force_scale(p: &EffectParams, x: Vec3, v: Vec3, (m, s): (f32, f32), f: Vec3, a: Vec3) -> f32 {
+fn force_scale(p: &IntegrateParams, x: Vec3, v: Vec3, (m, s): (f32, f32), f: Vec3, a: Vec3) -> f32 {
     let (_, d) = declared_rates(p, s);
-    let lf = &p.forces;
+    let lf = &p.declared;
     // Spring and drag terms measured from their anchors and winds (the stiffness-weighted
     // anchor `sum K p / sum K`, the drag-weighted wind), so the scale does not depend on where
     // the origin is or on a uniform motion of the frame.
@@ -214,7 +215,7 @@ fn explicit_compensated(
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn step_particle(
-    p: &EffectParams,
+    p: &IntegrateParams,
     status: PassStatus,
     first_substep: bool,
     dt: f32,
@@ -328,7 +329,7 @@ pub fn integrate_particles(
         ),
         Without<SpringNode>,
     >,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<IntegrateParams>>,
     passes: Res<IntegrationPasses>,
     mut tallies: ResMut<PassTallies>,
     par: Res<Parallelism>,
@@ -366,7 +367,7 @@ pub fn integrate_particles(
                 let mut local: Vec<Tally> = Vec::new();
                 // Per run of one effect: its parameters and pass looked up once.
                 for_each_run(effects, |e, run| {
-                    let (Some(p), Some(ep)) = (table.params(e), passes.effect(e.index())) else {
+                    let (Some(p), Some(ep)) = (table.get(e), passes.effect(e.index())) else {
                         return;
                     };
                     if matches!(ep.status, PassStatus::Idle | PassStatus::Done) {
@@ -426,7 +427,7 @@ pub fn integrate_plain_particles(
         ),
         (Without<SpringNode>, Without<SolveScratch>),
     >,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<IntegrateParams>>,
     passes: Res<IntegrationPasses>,
     par: Res<Parallelism>,
 ) {
@@ -441,7 +442,7 @@ pub fn integrate_plain_particles(
         );
         par_for_slices(par.parallel, data, |(xs, x0s, vs, (fs, ms), effects)| {
             for_each_run(effects, |e, run| {
-                let (Some(p), Some(ep)) = (table.params(e), passes.effect(e.index())) else {
+                let (Some(p), Some(ep)) = (table.get(e), passes.effect(e.index())) else {
                     return;
                 };
                 if ep.status != PassStatus::Start || p.solve_state {
@@ -518,15 +519,15 @@ pub fn admit_solve_state(
     mut commands: Commands,
     mut q: Query<(Entity, &EffectId), (With<ParticleId>, Without<SolveScratch>)>,
     half: Query<Entity, (With<SolveScratch>, Without<LastStep>)>,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<IntegrateParams>>,
 ) {
     // A particle whose `LastStep` the game removed is moved by neither integrate system: it
     // gets it back, whatever its effect (no archetype normally matches, so this costs nothing).
     let mut lacking: Vec<Entity> = half.iter().collect();
-    if table.iter().any(|(_, slot)| slot.params.solve_state) {
+    if table.iter().any(|(_, p)| p.solve_state) {
         for_each_table!(q, |(entities, effects)| {
             for_each_run(effects, |e, run| {
-                if table.params(e).is_some_and(|p| p.solve_state) {
+                if table.get(e).is_some_and(|p| p.solve_state) {
                     lacking.extend_from_slice(&entities[run]);
                 }
             });
@@ -877,14 +878,14 @@ impl NetworkBuffers {
 pub fn integrate_spring_networks(
     mut networks: Query<(&SpringNetwork, &EffectId, &mut NetworkSolve)>,
     mut nodes: NodeQuery,
-    table: Res<EffectTable>,
+    table: Res<PerEffect<IntegrateParams>>,
     passes: Res<IntegrationPasses>,
     mut tallies: ResMut<PassTallies>,
     mut condemned: ResMut<crate::plan::Condemned>,
     mut buf: Local<NetworkBuffers>,
 ) {
     for (net, e, mut state) in &mut networks {
-        let Some(p) = table.params(*e) else { continue };
+        let Some(p) = table.get(*e) else { continue };
         let Some(ep) = passes.effect(e.index()) else {
             continue;
         };
@@ -939,7 +940,7 @@ pub fn integrate_spring_networks(
                 continue;
             }
         };
-        let k_iso = p.forces.stiffness;
+        let k_iso = p.declared.stiffness;
         let d_iso: Vec<f32> = b.cs.iter().map(|&s| declared_rates(p, s).1).collect();
         let d_iso = &d_iso[..];
         let n = b.x.len();
@@ -1139,11 +1140,11 @@ pub fn integrate_spring_networks(
 }
 
 /// Last system of the integrate stage: moves each effect to its next status from the pass's
-/// tallies, and records the solver counters in [`EffectTable`].
+/// tallies, and records the solver counters ([`SolverStats`]).
 pub fn finish_integrate_pass(
     mut passes: ResMut<IntegrationPasses>,
     mut tallies: ResMut<PassTallies>,
-    mut table: ResMut<EffectTable>,
+    mut stats: ResMut<PerEffect<SolverStats>>,
 ) {
     passes.pass += 1;
     let passes_pass = passes.pass;
@@ -1158,8 +1159,8 @@ pub fn finish_integrate_pass(
         } else {
             PassStatus::Done
         };
-        if let Some(slot) = table.slot_mut(crate::EffectId(i as u32)) {
-            slot.stats.solver.record(&t, passes_pass);
+        if let Some(stats) = stats.get_mut(EffectId(i as u32)) {
+            stats.record(&t, passes_pass);
         }
     }
     tallies.0.iter_mut().for_each(|t| *t = Tally::default());
@@ -1199,12 +1200,12 @@ pub fn restore_step_start(
 /// `v(n) = v(n-1/2) + dt/2 F/m` ([`super::synchronized_velocity`], with the force of the last
 /// step); to staggered, [`LastStep`] is reset so the next step starts with the half kick.
 pub fn convert_staggered_velocities(
-    mut table: ResMut<EffectTable>,
+    mut table: ResMut<PerEffect<IntegrateParams>>,
     mut q: Query<(&mut Velocity, &Force, &Mass, &mut LastStep, &EffectId)>,
 ) {
     let changes: Vec<(EffectId, bool)> = table
         .iter()
-        .filter_map(|(id, slot)| slot.staggering_changed.map(|to| (id, to)))
+        .filter_map(|(id, p)| p.staggering_changed.map(|to| (id, to)))
         .collect();
     if changes.is_empty() {
         return;
@@ -1219,8 +1220,8 @@ pub fn convert_staggered_velocities(
         last.0 = 0.0;
     }
     for (id, _) in changes {
-        if let Some(slot) = table.slot_mut(id) {
-            slot.staggering_changed = None;
+        if let Some(p) = table.get_mut(id) {
+            p.staggering_changed = None;
         }
     }
 }

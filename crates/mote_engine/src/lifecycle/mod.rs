@@ -9,27 +9,23 @@
 //!    never goes unreported;
 //! 3. a particle with `age >= lifetime` is despawned (counted as expired);
 //! 4. a particle whose effect no longer exists is despawned (counted in
-//!    [`EffectTable`]'s orphan count).
+//!    [`OrphanCount`]).
 //!
 //! Then, per effect, if more particles are alive than its capacity (the capacity was lowered
 //! by a hot reload), the oldest (lowest [`ParticleId`]) are culled.
 
-pub mod census;
-
-pub use census::{Removal, remove_particles};
+pub use crate::components::census;
+pub use census::{OrphanCount, Removal, remove_particles};
 
 use bevy_ecs::prelude::*;
 use bevy_utils::Parallel;
 
 use crate::clock::SimClock;
 use crate::columns::{any_non_finite, any_not_positive_finite, flat, flat_mut};
-use crate::components::{Age, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity};
-use crate::effect::EffectTable;
+use crate::components::{
+    Age, Census, EffectId, Force, Lifetime, Mass, ParticleId, Position, Velocity,
+};
 use crate::parallel::{Parallelism, for_each_run, for_each_table, par_for_slices};
-
-/// Particles removed because their effect was gone.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct OrphanCount(pub u64);
 
 /// Whether a particle's state is usable: [`crate::bounds::state_is_finite`].
 #[must_use]
@@ -64,7 +60,7 @@ impl LifecycleScratch {
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn visit_run(
         &mut self,
-        table: &EffectTable,
+        census: &Census,
         dt: f64,
         effect: EffectId,
         entities: &[Entity],
@@ -72,7 +68,7 @@ impl LifecycleScratch {
         lives: &[Lifetime],
         (xs, vs, fs, ms): (&[Position], &[Velocity], &[Force], &[Mass]),
     ) {
-        if !table.is_live(effect) {
+        if !census.contains(effect) {
             self.doomed
                 .extend(entities.iter().map(|&e| (e, effect, Fate::Orphan)));
             return;
@@ -119,7 +115,7 @@ impl LifecycleScratch {
         }
         let i = effect.index();
         if self.alive.len() <= i {
-            self.alive.resize(table.id_bound().max(i + 1), 0);
+            self.alive.resize(census.id_bound().max(i + 1), 0);
         }
         self.alive[i] += alive;
     }
@@ -163,14 +159,14 @@ pub fn lifecycle(
     mut q: LifeQuery,
     ids: CullQuery,
     mut condemned: ResMut<Condemned>,
-    mut table: ResMut<EffectTable>,
+    mut census: ResMut<Census>,
     clock: Res<SimClock>,
     par: Res<Parallelism>,
     mut scratch: Local<Parallel<LifecycleScratch>>,
 ) {
     let dt = clock.dt;
     {
-        let table = &*table;
+        let census = &*census;
         let scratch = &*scratch;
         for_each_table!(q, |(entities, effects, mut ages, lives, xs, vs, fs, ms)| {
             let data = (
@@ -193,14 +189,14 @@ pub fn lifecycle(
                             &ms[r.clone()],
                         );
                         let (ages, lives) = (&mut ages[r.clone()], &lives[r.clone()]);
-                        s.visit_run(table, dt, effect, &entities[r], ages, lives, state);
+                        s.visit_run(census, dt, effect, &entities[r], ages, lives, state);
                     });
                 },
             );
         });
     }
 
-    let bound = table.id_bound();
+    let bound = census.id_bound();
     let mut alive = vec![0u32; bound];
     let mut doomed = Vec::new();
     for s in scratch.iter_mut() {
@@ -229,15 +225,15 @@ pub fn lifecycle(
 
     let mut over = vec![false; bound];
     for (i, n) in alive.iter().enumerate() {
-        if let Some(slot) = table.slot_mut(EffectId(i as u32)) {
-            slot.stats.alive = *n;
-            over[i] = *n > slot.params.capacity;
+        if let Some(p) = census.get_mut(EffectId(i as u32)) {
+            p.counts.alive = *n;
+            over[i] = *n > p.capacity;
         }
     }
     let mut removals: Vec<(Entity, Removal)> = doomed
         .iter()
         .map(|&(entity, effect, fate)| {
-            let reason = match (fate, table.is_live(effect)) {
+            let reason = match (fate, census.contains(effect)) {
                 (Fate::Orphan, _) | (_, false) => Removal::Orphan,
                 (Fate::Invalid, true) => Removal::Invalid,
                 (Fate::Expired, true) => Removal::Expired,
@@ -246,7 +242,7 @@ pub fn lifecycle(
         })
         .collect();
     if over.iter().any(|&o| o) {
-        cull_to_capacity(&mut removals, &ids, &mut table, &over, &doomed);
+        cull_to_capacity(&mut removals, &ids, &mut census, &over, &doomed);
     }
     // Counted by the census when the removals are applied.
     remove_particles(&mut commands, removals);
@@ -258,7 +254,7 @@ pub fn lifecycle(
 fn cull_to_capacity(
     removals: &mut Vec<(Entity, Removal)>,
     ids: &CullQuery,
-    table: &mut EffectTable,
+    census: &mut Census,
     over: &[bool],
     doomed: &[(Entity, EffectId, Fate)],
 ) {
@@ -277,14 +273,14 @@ fn cull_to_capacity(
     }
     survivors.sort_unstable_by_key(|&(effect, id, _)| (effect, std::cmp::Reverse(id)));
     for (effect, _, entity) in survivors {
-        let Some(slot) = table.slot_mut(effect) else {
+        let Some(p) = census.get_mut(effect) else {
             continue;
         };
-        if kept[effect.index()] < slot.params.capacity {
+        if kept[effect.index()] < p.capacity {
             kept[effect.index()] += 1;
         } else {
             removals.push((entity, Removal::Culled));
-            slot.stats.alive -= 1;
+            p.counts.alive -= 1;
         }
     }
 }

@@ -9,24 +9,81 @@
 //! [`ParticleIdAllocator`] (when it was spawned without one: [`ParticleId::UNASSIGNED`]).
 //!
 //! - **Arrivals** ([`ParticleId`]'s `on_add` hook): a particle of a live effect counts in its
-//!   [`EffectStats::spawned`](crate::EffectStats::spawned) and `alive`: emitted particles,
+//!   [`PopulationCounts::spawned`] and `alive`: emitted particles,
 //!   structure nodes and the game's own spawns alike. An [`EffectId`] added later to an entity
 //!   that already has a [`Position`] makes it a particle then.
 //! - **Departures** ([`ParticleId`]'s `on_remove` hook): Mote's own removals (the lifecycle
 //!   stage's expiry, invalid state, capacity culls, orphans) go through [`remove_particles`],
 //!   which names the reason; any other removal (the game despawned the particle, or removed
-//!   its `ParticleId`) counts in [`EffectStats::removed_by_game`](crate::EffectStats::removed_by_game)
+//!   its `ParticleId`) counts in [`PopulationCounts::removed_by_game`]
 //!   and lowers `alive` at once.
+//!
+//! The counts live in [`Census`], one [`Population`] per live effect, beside what every stage
+//! that adds or removes particles must know of the effect: its capacity and whether its
+//! particles carry the integrate stage's solve state. The emit and lifecycle stages and these
+//! hooks read and write it; the census sits below every stage, with the components whose
+//! hooks it is.
 
 use bevy_ecs::lifecycle::HookContext;
 use bevy_ecs::prelude::*;
 use bevy_ecs::world::DeferredWorld;
+use serde::{Deserialize, Serialize};
 
-use super::OrphanCount;
-use crate::components::ParticleIdAllocator;
-use crate::components::{EffectId, ParticleId, Position, PreviousPosition};
-use crate::components::{LastStep, SolveScratch};
-use crate::effect::EffectTable;
+use super::ParticleIdAllocator;
+use super::PerEffect;
+use super::{EffectId, ParticleId, Position, PreviousPosition};
+use super::{LastStep, SolveScratch};
+
+/// One effect's membership: what joining and leaving it means, and the counts.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Population {
+    /// Most particles alive at once (the effect's `capacity`).
+    pub capacity: u32,
+    /// Whether its particles carry the integrate stage's solve state
+    /// ([`crate::integrate::needs_solve_state`]): the census adds it to particles spawned
+    /// without it.
+    pub solve_state: bool,
+    /// The counts.
+    pub counts: PopulationCounts,
+}
+
+/// Arrivals, departures and refusals of one effect's particles. Between steps
+/// `spawned - despawned() == alive`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PopulationCounts {
+    /// Particles alive after the last stage that changed the count.
+    pub alive: u32,
+    /// Particles that joined: emitted, built by a structure, or spawned by the game.
+    pub spawned: u64,
+    /// Particles despawned at the end of their lifetime.
+    pub expired: u64,
+    /// Particles despawned because the effect was over capacity (oldest first).
+    pub culled: u64,
+    /// Particles removed because their state was not usable ([`crate::bounds`]).
+    pub invalid: u64,
+    /// Particles the game removed itself (despawned, or their `ParticleId` removed).
+    pub removed_by_game: u64,
+    /// Particles not emitted because the effect was at capacity.
+    pub refused: u64,
+    /// Particles not emitted because the simulation's budget was reached.
+    pub refused_budget: u64,
+}
+
+impl PopulationCounts {
+    /// All particles despawned for any reason.
+    #[must_use]
+    pub fn despawned(&self) -> u64 {
+        self.expired + self.culled + self.invalid + self.removed_by_game
+    }
+}
+
+/// Every live effect's [`Population`], by [`EffectId`]: an effect is live exactly while it has
+/// an entry here.
+pub type Census = PerEffect<Population>;
+
+/// Particles removed because their effect was gone.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OrphanCount(pub u64);
 
 /// Why Mote removes a particle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -105,12 +162,12 @@ fn admit(world: &mut DeferredWorld, entity: Entity) {
         }
     }
     let mut needs_state = false;
-    if let Some(mut table) = world.get_resource_mut::<EffectTable>()
-        && let Some(slot) = table.slot_mut(effect)
+    if let Some(mut census) = world.get_resource_mut::<Census>()
+        && let Some(p) = census.get_mut(effect)
     {
-        slot.stats.spawned += 1;
-        slot.stats.alive = slot.stats.alive.saturating_add(1);
-        needs_state = slot.params.solve_state;
+        p.counts.spawned += 1;
+        p.counts.alive = p.counts.alive.saturating_add(1);
+        needs_state = p.solve_state;
     }
     // The integrate stage's solve state, for effects whose method needs it
     // ([`crate::integrate::needs_solve_state`]); applied right after the spawn.
@@ -150,13 +207,13 @@ pub(crate) fn particle_id_removed(mut world: DeferredWorld, ctx: HookContext) {
         }
         return;
     }
-    let Some(mut table) = world.get_resource_mut::<EffectTable>() else {
+    let Some(mut census) = world.get_resource_mut::<Census>() else {
         return;
     };
-    let Some(slot) = table.slot_mut(effect) else {
+    let Some(p) = census.get_mut(effect) else {
         return;
     };
-    let stats = &mut slot.stats;
+    let stats = &mut p.counts;
     match reason {
         Some(Removal::Expired) => stats.expired += 1,
         Some(Removal::Invalid) => stats.invalid += 1,

@@ -2,6 +2,16 @@
 //!
 //! Units are SI throughout: metres, seconds, kilograms, newtons. The hot per-particle state is
 //! kept to plain `Vec3`/`f32` values so each component's column is small and contiguous.
+//!
+//! Below every stage, with the components, sit the two things keyed by their [`EffectId`]:
+//! [`PerEffect<T>`], the shape of each stage's own per-effect table, and the [`census`], the
+//! hooks of [`ParticleId`] that count every arrival and departure.
+
+pub mod census;
+mod per_effect;
+
+pub use census::{Census, OrphanCount, Population, PopulationCounts};
+pub use per_effect::PerEffect;
 
 use bevy_ecs::prelude::*;
 use bytemuck::{Pod, Zeroable};
@@ -15,7 +25,7 @@ use serde::{Deserialize, Serialize};
 /// `(Position(x), Velocity(v), Mass(m), EffectId(e))` gives a whole particle: defaults for
 /// what is left out ([`PreviousPosition`] at `x`, no [`Force`], [`Age`] 0, infinite
 /// [`Lifetime`], [`CrossSection`] 1) and a fresh [`ParticleId`]; it is counted as spawned
-/// ([`crate::lifecycle::census`]). The integrate stage's solve state
+/// ([`crate::components::census`]). The integrate stage's solve state
 /// ([`SolveScratch`], [`LastStep`])
 /// is added only to particles whose effect needs it (implicit, predictor, staggered or
 /// compensated methods, substeps): see [`crate::integrate::needs_solve_state`]. Entities with a `Position` but no `EffectId` (an attractor's
@@ -128,15 +138,15 @@ impl Default for Lifetime {
     Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
 )]
 #[component(
-    on_add = crate::lifecycle::census::particle_id_added,
-    on_remove = crate::lifecycle::census::particle_id_removed
+    on_add = crate::components::census::particle_id_added,
+    on_remove = crate::components::census::particle_id_removed
 )]
 pub struct ParticleId(pub u64);
 
 impl ParticleId {
     /// The id of a particle spawned without one: replaced from the
     /// [`ParticleIdAllocator`] when the particle is admitted
-    /// ([`crate::lifecycle::census`]).
+    /// ([`crate::components::census`]).
     pub const UNASSIGNED: Self = Self(u64::MAX);
 }
 
@@ -157,7 +167,7 @@ impl ParticleId {
     Pod,
     Zeroable,
 )]
-#[component(on_add = crate::lifecycle::census::effect_id_added)]
+#[component(on_add = crate::components::census::effect_id_added)]
 #[repr(transparent)]
 pub struct EffectId(pub u32);
 
