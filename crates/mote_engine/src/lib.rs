@@ -18,6 +18,7 @@
 //! Units are SI: m, s, kg, N. Drive it with [`Simulation`]: [`Simulation::step`],
 //! [`Simulation::advance`] for a game loop, [`Simulation::run_stage`] for tests.
 
+pub mod appearance;
 pub mod bounds;
 pub mod budget;
 pub mod clock;
@@ -26,6 +27,7 @@ pub mod columns;
 pub mod components;
 pub mod effect;
 pub mod emit;
+pub mod extract;
 pub mod fields;
 pub mod forces;
 pub mod integrate;

@@ -72,17 +72,25 @@ impl Validator {
         }
     }
 
-    /// The current path, joined with dots.
+    /// The current path, joined with dots (an index segment `[i]` follows its list directly:
+    /// `keys[1][0]`).
     #[must_use]
     pub fn path(&self) -> String {
-        self.path.join(".")
+        let mut out = String::new();
+        for part in &self.path {
+            if !out.is_empty() && !part.starts_with('[') {
+                out.push('.');
+            }
+            out.push_str(part);
+        }
+        out
     }
 
     /// Records a problem at the current path (with `field` appended, if not empty).
     pub fn fail(&mut self, field: &str, message: impl Into<String>) {
         let mut path = self.path();
         if !field.is_empty() {
-            if !path.is_empty() {
+            if !path.is_empty() && !field.starts_with('[') {
                 path.push('.');
             }
             path.push_str(field);

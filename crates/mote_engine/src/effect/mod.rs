@@ -20,6 +20,7 @@ pub mod advisor;
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::appearance::{RenderSettings, ViewSettings};
 use crate::budget::Budget;
 pub use crate::clock::{DEFAULT_DT, MAX_DT, MIN_DT};
 use crate::collide::{CollideParams, ColliderSettings, CollisionSettings};
@@ -98,6 +99,13 @@ pub struct EffectSettings {
     /// Ropes, cloths and orbiters, built when the effect first loads. Default none.
     #[serde(default)]
     pub structures: Vec<crate::forces::structures::StructureSettings>,
+    /// How the particles look: colour and size over life, variation, blending, streaks
+    /// ([`crate::appearance`]). The step never reads it. Default white dots of 4 cm.
+    #[serde(default)]
+    pub render: RenderSettings,
+    /// Where a viewer's camera looks from. Default `None`: fit to the effect's bounds.
+    #[serde(default)]
+    pub view: Option<ViewSettings>,
 }
 
 fn default_dt() -> f64 {
@@ -128,6 +136,8 @@ impl Default for EffectSettings {
             colliders: Vec::new(),
             collision: CollisionSettings::default(),
             structures: Vec::new(),
+            render: RenderSettings::default(),
+            view: None,
         }
     }
 }
@@ -160,6 +170,10 @@ impl EffectSettings {
         v.each("colliders", &self.colliders, |v, c| c.validate(v));
         v.field("collision", |v| self.collision.validate(v));
         v.each("structures", &self.structures, |v, s| s.validate(v));
+        v.field("render", |v| self.render.validate(v));
+        if let Some(view) = &self.view {
+            v.field("view", |v| view.validate(v));
+        }
         let mutual = self
             .forces
             .iter()
@@ -717,6 +731,8 @@ pub struct EffectParams {
     pub integrate: IntegrateParams,
     /// The collide stage's ([`CollideParams::compile`]).
     pub collide: CollideParams,
+    /// The appearance, for renderers ([`crate::extract`]).
+    pub render: RenderSettings,
 }
 
 impl EffectParams {
@@ -755,6 +771,7 @@ impl EffectParams {
             fields,
             integrate,
             collide,
+            render: settings.render.clone(),
         }
     }
 
@@ -823,6 +840,7 @@ pub fn init_tables(world: &mut World) {
     world.init_resource::<PerEffect<IntegrateParams>>();
     world.init_resource::<PerEffect<SolverStats>>();
     world.init_resource::<PerEffect<CollideParams>>();
+    world.init_resource::<PerEffect<RenderSettings>>();
 }
 
 /// Compiles `settings` and hands each stage its part, for effect `id` of `entity`. Counters
@@ -873,6 +891,9 @@ fn install(
         .resource_mut::<PerEffect<CollideParams>>()
         .insert(id, params.collide);
     world
+        .resource_mut::<PerEffect<RenderSettings>>()
+        .insert(id, params.render);
+    world
         .resource_mut::<EffectRegistry>()
         .slots
         .insert(id, Registered { entity, generation });
@@ -894,6 +915,7 @@ fn retire(world: &mut World, id: EffectId) {
         .remove(id);
     world.resource_mut::<PerEffect<SolverStats>>().remove(id);
     world.resource_mut::<PerEffect<CollideParams>>().remove(id);
+    world.resource_mut::<PerEffect<RenderSettings>>().remove(id);
     let mut registry = world.resource_mut::<EffectRegistry>();
     registry.slots.remove(id);
     registry.retired.push((id, stats));
