@@ -15,8 +15,10 @@
 //! `Plane((normal: ...))`.
 
 mod locate;
+pub mod watch;
 
 pub use locate::{LineCol, locate};
+pub use watch::PresetWatcher;
 
 use std::fmt;
 use std::path::Path;

@@ -766,7 +766,7 @@ impl EffectParams {
                 solve_state: integrate.solve_state,
                 counts: PopulationCounts::default(),
             },
-            emit: EmitParams::compile(&settings.emitters, settings.seed),
+            emit: EmitParams::compile(&settings.emitters, settings.seed, None),
             forces,
             fields,
             integrate,
@@ -864,6 +864,10 @@ fn install(
             .cloned()
     };
     let mut params = EffectParams::compile_after(settings, previous.as_ref());
+    if !fresh {
+        let old = world.resource::<PerEffect<EmitParams>>().get(id);
+        params.emit = EmitParams::compile(&settings.emitters, settings.seed, old);
+    }
     if fresh {
         world
             .resource_mut::<PerEffect<PendingStructures>>()

@@ -187,6 +187,45 @@ impl EmitterSettings {
         });
     }
 
+    /// A hot reload of a live emitter (`self`, as the game may have changed it) from the preset's
+    /// `before` to its `after`: each field the preset edit changed takes the new value; each
+    /// field it left alone keeps the live one, so an emitter the game moved stays where the game
+    /// put it, and its rate or shape stays as the game set it, unless the edit touched that
+    /// field. Bursts the game added (those not in `before`) are kept after the new preset's.
+    pub fn reload(&mut self, before: &Self, after: &Self) {
+        macro_rules! take_changed {
+            ($($f:ident),*) => {$(
+                if after.$f != before.$f {
+                    self.$f = after.$f.clone();
+                }
+            )*};
+        }
+        take_changed!(
+            position,
+            rate,
+            shape,
+            direction,
+            spread,
+            speed,
+            mass,
+            lifetime,
+            cross_section
+        );
+        if after.bursts != before.bursts {
+            let mut authored = before.bursts.clone();
+            let mut bursts = after.bursts.clone();
+            for b in &self.bursts {
+                match authored.iter().position(|a| a == b) {
+                    Some(i) => {
+                        authored.swap_remove(i);
+                    }
+                    None => bursts.push(*b),
+                }
+            }
+            self.bursts = bursts;
+        }
+    }
+
     /// Samples one particle's position, velocity, mass, lifetime and drag factor, in that fixed
     /// order of random draws (a constant range draws nothing).
     pub fn sample_particle(&self, rng: &mut Pcg32) -> (Vec3, Vec3, f32, f32, f32) {
@@ -273,16 +312,28 @@ pub struct EmitParams {
     /// Set by a compile, cleared when [`sync_emitters`] has brought the emitter entities in
     /// step.
     pub fresh: bool,
+    /// The emitters as the preset gave them when the emitter entities were last brought in
+    /// step (empty for a new effect): what a reload is compared with
+    /// ([`EmitterSettings::reload`]).
+    pub synced: Vec<EmitterSettings>,
 }
 
 impl EmitParams {
-    /// The emit stage's part of an effect's settings.
+    /// The emit stage's part of an effect's settings; `previous`: the effect's entry before a
+    /// hot reload.
     #[must_use]
-    pub fn compile(emitters: &[EmitterSettings], seed: u64) -> Self {
+    pub fn compile(emitters: &[EmitterSettings], seed: u64, previous: Option<&Self>) -> Self {
+        let synced = match previous {
+            // Not synced since the last compile: the entities still hold the one before.
+            Some(p) if p.fresh => p.synced.clone(),
+            Some(p) => p.emitters.clone(),
+            None => Vec::new(),
+        };
         Self {
             emitters: emitters.to_vec(),
             seed,
             fresh: true,
+            synced,
         }
     }
 }
@@ -305,7 +356,7 @@ pub fn sync_emitters(
             continue;
         }
         params.fresh = false;
-        let wanted = &params.emitters;
+        let (wanted, before) = (&params.emitters, &params.synced);
         let mut present = vec![false; wanted.len()];
         for (entity, mut emitter) in &mut emitters {
             if emitter.effect != id {
@@ -314,8 +365,13 @@ pub fn sync_emitters(
             match wanted.get(emitter.index as usize) {
                 Some(settings) => {
                     present[emitter.index as usize] = true;
-                    if emitter.settings != *settings {
-                        emitter.settings = settings.clone();
+                    match before.get(emitter.index as usize) {
+                        Some(before) => emitter.settings.reload(before, settings),
+                        None => {
+                            if emitter.settings != *settings {
+                                emitter.settings = settings.clone();
+                            }
+                        }
                     }
                 }
                 None => commands.entity(entity).despawn(),
