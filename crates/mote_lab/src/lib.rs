@@ -16,6 +16,7 @@ pub mod integrators;
 pub mod metrics;
 pub mod plot;
 pub mod runs;
+pub mod stats;
 pub mod theory;
 
 pub use integrators::{IntegratorReport, measure, measure_all, table};

@@ -294,7 +294,7 @@ fn color(i: usize) -> RGBColor {
 }
 
 /// Registers the embedded DejaVu Sans as plotters' `sans-serif` (once per process).
-fn register_fonts() -> Result<(), LabError> {
+pub(crate) fn register_fonts() -> Result<(), LabError> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         let regular = plotters::style::register_font(
