@@ -144,26 +144,38 @@ impl PresetWatcher {
         world: &mut World,
         effect: EffectId,
     ) -> Option<Result<(), PresetError>> {
+        self.apply_settings(world, effect).map(|r| r.map(|_| ()))
+    }
+
+    /// [`apply`](Self::apply), returning the settings now running when the reload took.
+    pub fn apply_settings(
+        &mut self,
+        world: &mut World,
+        effect: EffectId,
+    ) -> Option<Result<mote_engine::EffectSettings, PresetError>> {
         let settings = match self.poll()? {
             Ok(s) => s,
             Err(e) => return Some(Err(e)),
         };
         Some(
-            mote_engine::reload_effect(world, effect, settings).map_err(|errors| {
-                let text = self.last.clone().unwrap_or_default();
-                PresetError::Invalid(
-                    errors
-                        .0
-                        .into_iter()
-                        .map(|issue| Diagnostic {
-                            file: self.file.clone(),
-                            at: locate(&text, &issue.path).unwrap_or(LineCol { line: 1, col: 1 }),
-                            path: issue.path,
-                            message: issue.message,
-                        })
-                        .collect(),
-                )
-            }),
+            mote_engine::reload_effect(world, effect, settings.clone())
+                .map(|()| settings)
+                .map_err(|errors| {
+                    let text = self.last.clone().unwrap_or_default();
+                    PresetError::Invalid(
+                        errors
+                            .0
+                            .into_iter()
+                            .map(|issue| Diagnostic {
+                                file: self.file.clone(),
+                                at: locate(&text, &issue.path)
+                                    .unwrap_or(LineCol { line: 1, col: 1 }),
+                                path: issue.path,
+                                message: issue.message,
+                            })
+                            .collect(),
+                    )
+                }),
         )
     }
 }
