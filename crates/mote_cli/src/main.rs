@@ -39,6 +39,27 @@ enum Command {
             requires = "dump"
         )]
         dump_every: Option<u64>,
+        /// Draw the last frame into a PNG (the run advances frame by frame at --fps).
+        #[arg(long, value_name = "FILE.png", conflicts_with = "dump")]
+        png: Option<PathBuf>,
+        /// Write the run as an animated GIF, one frame per 1/fps s (fps at most 50).
+        #[arg(long, value_name = "FILE.gif", conflicts_with = "dump")]
+        gif: Option<PathBuf>,
+        #[command(flatten)]
+        picture: PictureArgs,
+    },
+    /// Draw a preset's run as a PNG sequence, DIR/frame_00000.png, ... (one per 1/fps s).
+    Render {
+        /// Preset file (RON). Default: the built-in fountain.
+        preset: Option<PathBuf>,
+        /// Directory for the frames (created if missing).
+        #[arg(long, value_name = "DIR", required = true)]
+        frames: PathBuf,
+        /// Simulated seconds. Default: the preset's `duration`.
+        #[arg(long)]
+        seconds: Option<f64>,
+        #[command(flatten)]
+        picture: PictureArgs,
     },
     /// Check presets: prints `ok` per valid file, or its errors with file:line:col.
     Validate {
@@ -91,6 +112,14 @@ enum Command {
         /// (default 20000).
         #[arg(long, conflicts_with_all = ["grid", "scenario", "forces", "fields"])]
         colliders: bool,
+        /// Instead, time the software renderer: ms per frame drawing --particles (default
+        /// 100000) at 800x600 (--size), additive, alpha (sorted) and streaks, on 1 thread and
+        /// on all, median of --steps frames; then GIF encoding of one frame, separately.
+        #[arg(long, conflicts_with_all = ["grid", "scenario", "forces", "fields", "colliders"])]
+        render: bool,
+        /// With --render: the image size, WxH.
+        #[arg(long, value_name = "WxH", value_parser = parse_size, requires = "render")]
+        size: Option<(u32, u32)>,
         /// With --forces: `small` shrinks every size (20 x 20 cloth, 200 and 2000 particles)
         /// for quick checks and tests; `full` (the default) is the benchmark.
         #[arg(long, value_enum, default_value_t = ForcesScale::Full, hide = true, requires = "forces")]
@@ -101,6 +130,34 @@ enum Command {
         #[command(subcommand)]
         experiment: LabCommand,
     },
+}
+
+/// Frame rate and image size of the picture outputs.
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct PictureArgs {
+    /// Frames per second of the pictures (the simulation advances 1/fps s per frame).
+    /// Default 30.
+    #[arg(long, allow_negative_numbers = true)]
+    fps: Option<f64>,
+    /// Image size, WxH (each side 1 to 8192 px). Default 800x600.
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    size: Option<(u32, u32)>,
+}
+
+/// Parses `WxH` (e.g. `800x600`; `X` also accepted), each side in 1..=8192.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("expected WIDTHxHEIGHT such as 800x600, each 1 to 8192 (got {s:?})");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let side = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|v| (1..=mote_render::camera::MAX_SIDE).contains(v))
+    };
+    match (side(w), side(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(bad()),
+    }
 }
 
 /// Sizes of `mote bench --forces`.
@@ -147,7 +204,26 @@ fn main() -> ExitCode {
             seconds,
             dump,
             dump_every,
-        } => run(preset, seconds, dump, dump_every),
+            png,
+            gif,
+            picture,
+        } => {
+            if png.is_none() && gif.is_none() {
+                if picture.fps.is_some() || picture.size.is_some() {
+                    eprintln!("error: --fps and --size need --png or --gif (or `mote render`)");
+                    return ExitCode::from(2);
+                }
+                run(preset, seconds, dump, dump_every)
+            } else {
+                pictures(preset, seconds, Pictures::Run { png, gif }, picture)
+            }
+        }
+        Command::Render {
+            preset,
+            frames,
+            seconds,
+            picture,
+        } => pictures(preset, seconds, Pictures::Frames(frames), picture),
         Command::Validate { presets } => validate(&presets),
         Command::Bench {
             json,
@@ -159,7 +235,10 @@ fn main() -> ExitCode {
             forces_scale,
             fields,
             colliders,
+            render,
+            size,
         } => match grid {
+            _ if render => bench_render(json, particles, steps, size.unwrap_or((800, 600))),
             _ if forces => bench_forces(json, steps, forces_scale),
             _ if colliders => bench_colliders(json, particles, steps),
             _ if fields => bench_fields(json, particles, steps),
@@ -326,6 +405,20 @@ fn try_run(
         w.flush().map_err(|e| dump_err(file, csv::Error::from(e)))?;
     }
     let wall = start.elapsed().as_secs_f64();
+    print_summary(&name, &sim, effect, integrator, steps, wall);
+    Ok(())
+}
+
+/// The summary `mote run` ends with: particles, steps, integrator and solver, wall time.
+fn print_summary(
+    name: &str,
+    sim: &Simulation,
+    effect: mote_engine::EffectId,
+    integrator: Integrator,
+    steps: u64,
+    wall: f64,
+) {
+    let dt = sim.config().dt;
     let stats = sim.effect_stats(effect).unwrap_or_default();
     println!("preset     {name}");
     println!(
@@ -362,9 +455,229 @@ fn try_run(
     }
     println!(
         "wall time  {wall:.3} s  ({:.3} ms per step)",
-        wall * 1e3 / steps as f64
+        wall * 1e3 / steps.max(1) as f64
     );
+}
+
+/// What `pictures` writes.
+enum Pictures {
+    /// `mote run --png/--gif`: the last frame, the animation, or both.
+    Run {
+        png: Option<PathBuf>,
+        gif: Option<PathBuf>,
+    },
+    /// `mote render --frames DIR`.
+    Frames(PathBuf),
+}
+
+/// `mote run --png/--gif` and `mote render --frames`.
+fn pictures(
+    preset: Option<PathBuf>,
+    seconds: Option<f64>,
+    what: Pictures,
+    args: PictureArgs,
+) -> ExitCode {
+    match try_pictures(preset, seconds, what, args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn try_pictures(
+    preset: Option<PathBuf>,
+    seconds: Option<f64>,
+    what: Pictures,
+    args: PictureArgs,
+) -> Result<(), String> {
+    use mote_render::{GifWriter, Movie, MovieOptions};
+    let fps = args.fps.unwrap_or(30.0);
+    let max = mote_render::movie::MAX_FPS;
+    if !(fps.is_finite() && fps > 0.0 && fps <= max) {
+        return Err(format!(
+            "--fps must be finite and in (0, {max}] (got {fps})"
+        ));
+    }
+    let (width, height) = args.size.unwrap_or((800, 600));
+    if let Some(t) = seconds
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(format!("--seconds must be finite and > 0 (got {t})"));
+    }
+    let (name, settings): (String, EffectSettings) = match &preset {
+        Some(path) => (
+            path.display().to_string(),
+            load_preset(path).map_err(|e| e.to_string())?,
+        ),
+        None => (
+            format!("built-in fountain (same as {FOUNTAIN_NAME})"),
+            parse_preset(FOUNTAIN, FOUNTAIN_NAME).map_err(|e| e.to_string())?,
+        ),
+    };
+    // Outputs are opened first: a bad path fails before the simulation runs.
+    let (png, gif_path, dir) = match what {
+        Pictures::Run { png, gif } => (png, gif, None),
+        Pictures::Frames(dir) => (None, None, Some(dir)),
+    };
+    let png_file = match &png {
+        Some(p) => Some(
+            std::fs::File::create(p)
+                .map_err(|e| format!("--png {}: cannot create the file: {e}", p.display()))?,
+        ),
+        None => None,
+    };
+    let mut gif = match &gif_path {
+        Some(p) => Some(
+            GifWriter::create(p, width, height, fps).map_err(|e| match e {
+                mote_render::RenderError::GifFps(_) => format!("--fps: {e}"),
+                other => format!("--gif: {other}"),
+            })?,
+        ),
+        None => None,
+    };
+    if let Some(d) = &dir {
+        std::fs::create_dir_all(d)
+            .map_err(|e| format!("--frames {}: cannot create the directory: {e}", d.display()))?;
+    }
+    let integrator = settings.integrator;
+    let start = Instant::now();
+    let options = MovieOptions {
+        width,
+        height,
+        fps,
+        seconds,
+        ..MovieOptions::default()
+    };
+    let mut movie = Movie::new(settings, &options).map_err(|e| e.to_string())?;
+    let frames = movie.frame_count();
+    let every_frame = gif.is_some() || dir.is_some();
+    let bar = every_frame.then(|| {
+        ProgressBar::new(frames).with_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {elapsed} (eta {eta})")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        )
+    });
+    for k in 0..frames {
+        movie.advance().map_err(|e| e.to_string())?;
+        if every_frame || k + 1 == frames {
+            let image = movie.render();
+            if let Some(g) = gif.as_mut() {
+                g.add_frame(image).map_err(|e| format!("--gif: {e}"))?;
+            }
+            if let Some(d) = &dir {
+                image
+                    .write_png(&d.join(format!("frame_{k:05}.png")))
+                    .map_err(|e| format!("--frames: {e}"))?;
+            }
+        }
+        if let Some(b) = &bar {
+            b.set_position(k + 1);
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let image = movie.renderer_mut().image().clone();
+    if let (Some(p), Some(file)) = (&png, png_file) {
+        let mut out = std::io::BufWriter::new(file);
+        image
+            .write_png_to(&mut out)
+            .map_err(|e| format!("--png {}: {e}", p.display()))?;
+        std::io::Write::flush(&mut out).map_err(|e| format!("--png {}: {e}", p.display()))?;
+    }
+    if let (Some(g), Some(p)) = (gif, &gif_path) {
+        g.finish()
+            .map_err(|e| format!("--gif {}: {e}", p.display()))?;
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let steps = movie.simulation().clock().step;
+    let effect = movie.effect();
+    print_summary(&name, movie.simulation(), effect, integrator, steps, wall);
+    let size = format!("{width}x{height}");
+    if let Some(p) = &png {
+        println!("png        {} (the last frame, {size})", p.display());
+    }
+    if let Some(p) = &gif_path {
+        println!(
+            "gif        {} ({frames} frames, {size}, {} cs per frame for {fps} fps)",
+            p.display(),
+            mote_render::gif::delay_cs(fps)
+        );
+    }
+    if let Some(d) = &dir {
+        println!(
+            "frames     {frames} PNGs, {size} at {fps} fps: {}/frame_00000.png to frame_{:05}.png",
+            d.display(),
+            frames - 1
+        );
+    }
     Ok(())
+}
+
+/// `mote bench --render`: ms per frame of the software renderer, then of GIF encoding.
+fn bench_render(json: bool, particles: Vec<usize>, frames: usize, size: (u32, u32)) -> ExitCode {
+    use mote_render::bench::{BenchBlend, gif_ms_per_frame, ms_per_frame};
+    let counts = if particles.is_empty() {
+        vec![100_000]
+    } else {
+        particles
+    };
+    let (w, h) = size;
+    let all = mote_engine::parallel::init_compute_pool();
+    let threads: Vec<usize> = if all > 1 { vec![1, all] } else { vec![1] };
+    if !json {
+        println!(
+            "{:<10} {:>10} {:>9} {:>7} {:>10}",
+            "draw", "particles", "size", "threads", "ms/frame"
+        );
+    }
+    for &n in &counts {
+        for blend in BenchBlend::ALL {
+            for &t in &threads {
+                let ms = match ms_per_frame(n, blend, w, h, t, frames.max(1)) {
+                    Ok(ms) => ms,
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                };
+                if json {
+                    println!(
+                        "{}",
+                        serde_json::json!({"draw": blend.name(), "particles": n, "width": w,
+                            "height": h, "threads": t, "ms_per_frame": ms})
+                    );
+                } else {
+                    println!(
+                        "{:<10} {:>10} {:>9} {:>7} {:>10.2}",
+                        blend.name(),
+                        n,
+                        format!("{w}x{h}"),
+                        t,
+                        ms
+                    );
+                }
+            }
+        }
+    }
+    let n = counts[0];
+    match gif_ms_per_frame(n, w, h, frames.max(1)) {
+        Ok(ms) if json => println!(
+            "{}",
+            serde_json::json!({"draw": "gif_encode", "particles": n, "width": w, "height": h,
+                "threads": 1, "ms_per_frame": ms})
+        ),
+        Ok(ms) => println!(
+            "gif encoding (median-cut palette, indices, LZW) of one {w}x{h} frame: {ms:.2} ms"
+        ),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    ExitCode::SUCCESS
 }
 
 fn validate(presets: &[PathBuf]) -> ExitCode {

@@ -21,8 +21,11 @@
 //!
 //! A particle smaller than [`MIN_RADIUS`] (1 px) would fall between pixel centres; it is drawn
 //! with the footprint of radius `MIN_RADIUS` and its coverage scaled by `(r / MIN_RADIUS)^2`, so
-//! it still deposits the coverage of its true area, `pi r^2`, instead of vanishing or
-//! flickering.
+//! it still deposits the coverage of its true area, `pi r^2`, instead of vanishing. Coverage
+//! is sampled at pixel centres, so the deposit of a small footprint depends a little on where
+//! the centre falls: for the 1 px footprint the samples sum to `3.0` (centre on a pixel
+//! centre) to `3.375` (on a pixel corner) against `pi`, within 8%; the error falls as `r`
+//! grows.
 //!
 //! **Streaks** (a batch with `streak > 0`): the particle is the capsule around the segment from
 //! the tail `x - streak v` to the head `x` (its current position), both projected (the segment
