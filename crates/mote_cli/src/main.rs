@@ -61,6 +61,37 @@ enum Command {
         #[command(flatten)]
         picture: PictureArgs,
     },
+    /// Open a window on a preset: the live viewer (space pauses, `.` one step, `,` one stage,
+    /// `r` restarts, `h` keys, left-drag orbits, wheel zooms; edits to the file reload at once).
+    View {
+        /// Preset file (RON).
+        preset: PathBuf,
+        /// Window size, WxH. Default 800x600.
+        #[arg(long, value_name = "WxH", value_parser = parse_size)]
+        size: Option<(u32, u32)>,
+        /// Headless run: advance exactly 1/60 s per frame for N frames (deterministic), then
+        /// write --screenshot.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+        frames: Option<u64>,
+        /// With --frames: write frame N as a PNG (without the viewer's own text).
+        #[arg(long, value_name = "FILE.png", requires = "frames")]
+        screenshot: Option<PathBuf>,
+        /// With --frames: close the window after frame N.
+        #[arg(long, requires = "frames")]
+        exit: bool,
+    },
+    /// Plot a preset's statistics over time into a PNG: particles alive, emitted and expired
+    /// per second, kinetic and potential energy, collisions and solver iterations per step.
+    Plot {
+        /// Preset file (RON). Default: the built-in fountain.
+        preset: Option<PathBuf>,
+        /// Where to write the plot (PNG).
+        #[arg(long, value_name = "FILE.png", default_value = "stats.png")]
+        out: PathBuf,
+        /// Simulated seconds (> 0). Default: the preset's `duration`.
+        #[arg(long, allow_negative_numbers = true)]
+        seconds: Option<f64>,
+    },
     /// Check presets: prints `ok` per valid file, or its errors with file:line:col.
     Validate {
         /// Preset files (RON).
@@ -224,6 +255,18 @@ fn main() -> ExitCode {
             seconds,
             picture,
         } => pictures(preset, seconds, Pictures::Frames(frames), picture),
+        Command::View {
+            preset,
+            size,
+            frames,
+            screenshot,
+            exit,
+        } => view(preset, size, frames, screenshot, exit),
+        Command::Plot {
+            preset,
+            out,
+            seconds,
+        } => plot(preset.as_deref(), &out, seconds),
         Command::Validate { presets } => validate(&presets),
         Command::Bench {
             json,
@@ -248,6 +291,69 @@ fn main() -> ExitCode {
         Command::Lab {
             experiment: LabCommand::Integrators { dt, out, json },
         } => lab_integrators(dt, &out, json),
+    }
+}
+
+/// `mote view`: the live viewer ([`mote_view::run`]).
+fn view(
+    preset: PathBuf,
+    size: Option<(u32, u32)>,
+    frames: Option<u64>,
+    screenshot: Option<PathBuf>,
+    exit: bool,
+) -> ExitCode {
+    let (width, height) = size.unwrap_or((800, 600));
+    let options = mote_view::ViewOptions {
+        preset,
+        width,
+        height,
+        frames,
+        screenshot,
+        exit,
+    };
+    match mote_view::run(options) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// `mote plot`: the statistics plot ([`mote_lab::stats`]).
+fn plot(preset: Option<&Path>, out: &Path, seconds: Option<f64>) -> ExitCode {
+    let settings = match preset {
+        Some(p) => mote_preset::load_preset(p),
+        None => Ok(mote_preset::fountain()),
+    };
+    let settings = match settings {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let seconds = seconds.unwrap_or(settings.duration);
+    match mote_lab::stats::write_stats_plot(out, settings, seconds) {
+        Ok(series) => {
+            let last = |v: &[f64]| v.last().copied().unwrap_or(0.0);
+            println!(
+                "{}: {} steps over {seconds} s; at the end {} alive, kinetic energy {:.4e} J",
+                out.display(),
+                series.t.len(),
+                last(&series.alive),
+                last(&series.kinetic)
+            );
+            ExitCode::SUCCESS
+        }
+        Err(mote_lab::LabError::Plot(m)) if m.starts_with("seconds") => {
+            eprintln!("error: --seconds: {m}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 

@@ -460,7 +460,8 @@ impl Viewer {
         if let Some(m) = &self.message {
             lines.extend(m.lines().map(String::from));
         }
-        let bottom = image.height as f32 - 10.0;
+        // `draw_text` takes the top of the line: the last line ends 8 px above the bottom.
+        let bottom = image.height as f32 - 28.0;
         for (i, line) in lines.iter().rev().enumerate() {
             draw_text(&f, &mut image, 10.0, bottom - 20.0 * i as f32, line);
         }
