@@ -133,8 +133,8 @@ pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, Preset
                     col: e.span.start.col,
                 },
             ),
+            message: plain_message(&e.code, &path),
             path,
-            message: e.code.to_string(),
         })
     };
     let mut de = ron::Deserializer::from_str_with_options(src, &options)
@@ -156,6 +156,34 @@ pub fn parse_unvalidated(src: &str, file: &str) -> Result<EffectSettings, Preset
     de.end()
         .map_err(|e| parse_error(String::new(), de.span_error(e)))?;
     Ok(settings)
+}
+
+/// ron's message in the preset writer's words where ron's own says how the parser failed
+/// rather than what the preset should hold: a range written as one number, a variant's field
+/// written without its name, a struct written as a bare value. ron's text follows in brackets.
+fn plain_message(code: &ron::Error, path: &str) -> String {
+    let ron = code.to_string();
+    let plain = match code {
+        ron::Error::ExpectedNamedStructLike("Span") => Some(
+            "expected a range `(min, max)`, such as `(1.0, 2.0)` (one value v is `(v, v)`)"
+                .to_owned(),
+        ),
+        ron::Error::ExpectedNamedStructLike(name) => Some(format!(
+            "expected `({{field}}: value, ...)` holding the fields of {name}"
+        )),
+        ron::Error::SuggestRawIdentifier(found) => {
+            let variant = path.rsplit('.').next().unwrap_or_default();
+            Some(format!(
+                "expected named fields here, `{variant}(field: value, ...)` (such as \
+                 `Sphere(radius: 0.2)`), found the bare value {found}"
+            ))
+        }
+        _ => None,
+    };
+    match plain {
+        Some(p) => format!("{p} [ron: {ron}]"),
+        None => ron,
+    }
 }
 
 /// ron's whitespace (`ron::parse::is_whitespace_char`, which is not public).

@@ -43,6 +43,9 @@ pub const DEFAULT_CAPACITY: u32 = 100_000;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EffectSettings {
+    /// Preset schema version: [`PRESET_VERSION`], the only one this Mote reads. Default 1.
+    #[serde(default = "default_version")]
+    pub version: u32,
     /// Display name. Default empty.
     #[serde(default)]
     pub name: String,
@@ -108,6 +111,12 @@ pub struct EffectSettings {
     pub view: Option<ViewSettings>,
 }
 
+/// The preset schema version this Mote reads and writes.
+pub const PRESET_VERSION: u32 = 1;
+
+fn default_version() -> u32 {
+    PRESET_VERSION
+}
 fn default_dt() -> f64 {
     DEFAULT_DT
 }
@@ -121,6 +130,7 @@ fn default_capacity() -> u32 {
 impl Default for EffectSettings {
     fn default() -> Self {
         Self {
+            version: PRESET_VERSION,
             name: String::new(),
             seed: 0,
             dt: DEFAULT_DT,
@@ -153,6 +163,15 @@ impl EffectSettings {
     /// [`EffectSettings::validate`] against `budget` instead of the default one.
     pub fn validate_within(&self, budget: &Budget) -> Result<(), ValidationErrors> {
         let mut v = Validator::new();
+        if self.version != PRESET_VERSION {
+            v.fail(
+                "version",
+                format!(
+                    "this Mote reads presets of version {PRESET_VERSION} (got {})",
+                    self.version
+                ),
+            );
+        }
         v.positive("dt", self.dt);
         if self.dt > 0.0 && self.dt.is_finite() && !(MIN_DT..=MAX_DT).contains(&self.dt) {
             v.fail(
