@@ -149,6 +149,15 @@ impl Simulation {
         self.world.insert_resource(budget);
     }
 
+    /// Every collision event of every step since the last call, oldest step first
+    /// ([`CollisionEvents::drain`](crate::CollisionEvents::drain)): call it after
+    /// [`advance`](Self::advance), however many steps the frame ran.
+    pub fn drain_collision_events(&mut self) -> Vec<crate::CollisionEvent> {
+        self.world
+            .resource_mut::<crate::collide::CollisionEvents>()
+            .drain()
+    }
+
     /// Counters of a live effect.
     #[must_use]
     pub fn effect_stats(&self, id: EffectId) -> Option<EffectStats> {

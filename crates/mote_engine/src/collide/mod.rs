@@ -58,8 +58,9 @@ pub use solids::{
     SphereSettings,
 };
 pub use world::{
-    Collider, ColliderMotion, ColliderState, CollisionEvent, CollisionEvents, WorldColliders,
-    anchor, checked_shape, move_colliders, translate, update_world_colliders,
+    Collider, ColliderMotion, ColliderState, CollisionEvent, CollisionEvents, MAX_QUEUED_EVENTS,
+    RESTING_SPEED, WorldColliders, anchor, checked_shape, move_colliders, translate,
+    update_world_colliders,
 };
 
 use bevy_ecs::prelude::*;

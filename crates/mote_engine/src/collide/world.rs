@@ -221,23 +221,98 @@ pub struct CollisionEvent {
     pub outcome: OnHit,
 }
 
-/// The current step's collisions, for the effects with
-/// [`CollisionSettings::events`](super::CollisionSettings::events) on; ordered by particle
-/// entity, then time (the same on any number of threads).
-#[derive(Resource, Clone, Debug, Default)]
-pub struct CollisionEvents {
-    /// The collisions.
-    pub events: Vec<CollisionEvent>,
+impl CollisionEvent {
+    /// The change of the particle's speed along the normal, `dv . n` (m/s): what the contact
+    /// took out of its motion into the collider.
+    #[must_use]
+    pub fn normal_dv(&self) -> f32 {
+        self.dv.dot(self.normal)
+    }
+
+    /// Whether this is an impact rather than a resting contact: `dv . n >` [`RESTING_SPEED`].
+    /// A particle lying on a surface gains about `|g| dt` towards it every step and the
+    /// contact takes it back, so each step reports an event with `dv . n` about
+    /// `(1 + e) |g| dt` (0.16 to 0.33 m/s at 60 Hz under gravity); a real impact changes the
+    /// normal speed by more. For another threshold, compare [`normal_dv`](Self::normal_dv).
+    #[must_use]
+    pub fn is_impact(&self) -> bool {
+        self.normal_dv() > RESTING_SPEED
+    }
 }
 
-/// Emit stage: clears the collision events and moves the colliders that have a velocity by
+/// The normal speed change (m/s) at or below which [`CollisionEvent::is_impact`] calls a contact
+/// resting: 0.5 m/s, three times `|g| dt` at 60 Hz.
+pub const RESTING_SPEED: f32 = 0.5;
+
+/// Most events kept for the game between two [`CollisionEvents::drain`]s (about 56 MB); beyond
+/// it new events are counted in [`CollisionEvents::dropped`], not kept.
+pub const MAX_QUEUED_EVENTS: usize = 1_000_000;
+
+/// Collisions, for the effects with
+/// [`CollisionSettings::events`](super::CollisionSettings::events) on.
+///
+/// - [`events`](Self::events): the current step's, ordered by particle entity, then time (the
+///   same on any number of threads); what systems inside the step read.
+/// - [`drain`](Self::drain): every event of every step since the last drain, step by step:
+///   what a game reads after [`Simulation::advance`](crate::Simulation::advance), however many
+///   steps the frame ran. Bounded by [`MAX_QUEUED_EVENTS`].
+#[derive(Resource, Clone, Debug, Default)]
+pub struct CollisionEvents {
+    /// The current step's collisions.
+    pub events: Vec<CollisionEvent>,
+    /// Events of earlier steps not drained yet.
+    queued: Vec<CollisionEvent>,
+    /// Whether the current step's events were drained already.
+    current_drained: bool,
+    /// Events not kept because the queue was full.
+    dropped: u64,
+}
+
+impl CollisionEvents {
+    /// Every event since the last drain, oldest step first (within a step as
+    /// [`events`](Self::events) orders them), each returned once.
+    pub fn drain(&mut self) -> Vec<CollisionEvent> {
+        let mut out = std::mem::take(&mut self.queued);
+        if !self.current_drained {
+            let room = MAX_QUEUED_EVENTS.saturating_sub(out.len());
+            let kept = self.events.len().min(room);
+            out.extend_from_slice(&self.events[..kept]);
+            self.dropped += (self.events.len() - kept) as u64;
+            self.current_drained = true;
+        }
+        out
+    }
+
+    /// Events that did not fit the queue ([`MAX_QUEUED_EVENTS`]) since the world began.
+    #[must_use]
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Start of a step: the last step's events join the queue (unless drained), and the
+    /// current list empties.
+    fn begin_step(&mut self) {
+        if !self.current_drained {
+            let room = MAX_QUEUED_EVENTS.saturating_sub(self.queued.len());
+            let kept = self.events.len().min(room);
+            self.dropped += (self.events.len() - kept) as u64;
+            let events = std::mem::take(&mut self.events);
+            self.queued.extend_from_slice(&events[..kept]);
+            self.events = events;
+        }
+        self.events.clear();
+        self.current_drained = false;
+    }
+}
+
+/// Emit stage: queues the last step's collision events for the game, and moves the colliders that have a velocity by
 /// `u dt`.
 pub fn move_colliders(
     mut colliders: Query<(&mut Collider, &mut ColliderState)>,
     mut events: ResMut<CollisionEvents>,
     clock: Res<SimClock>,
 ) {
-    events.events.clear();
+    events.begin_step();
     let dt = clock.dt as f32;
     for (mut c, mut state) in &mut colliders {
         if let ColliderMotion::Velocity(u) = c.motion {
