@@ -149,6 +149,45 @@ impl Simulation {
         self.world.insert_resource(budget);
     }
 
+    /// Queues a burst of particles for `effect` from gameplay ([`crate::emit::EmitRequest`]):
+    /// applied by the next emit stage, after the effect's emitters, in the order of the
+    /// calls. Checked now: a request with a bad value, for an effect that is not live, or
+    /// naming an emitter the effect does not have is an error naming the field, and nothing is
+    /// queued.
+    pub fn emit(
+        &mut self,
+        effect: EffectId,
+        request: crate::emit::EmitRequest,
+    ) -> Result<(), ValidationErrors> {
+        let issue = |path: &str, message: String| {
+            ValidationErrors(vec![crate::validate::Issue {
+                path: path.into(),
+                message,
+            }])
+        };
+        let Some(params) = self
+            .world
+            .get_resource::<crate::components::PerEffect<crate::emit::EmitParams>>()
+            .and_then(|t| t.get(effect))
+        else {
+            return Err(issue("", format!("effect {} is not live", effect.0)));
+        };
+        if request.settings.is_none() && request.emitter as usize >= params.emitters.len() {
+            return Err(issue(
+                "emitter",
+                format!(
+                    "the effect has {} emitters: no emitter {} to draw the particles from (give \
+                     `settings` instead)",
+                    params.emitters.len(),
+                    request.emitter
+                ),
+            ));
+        }
+        self.world
+            .get_resource_or_init::<crate::emit::EmitRequests>()
+            .push(effect, request)
+    }
+
     /// Every collision event of every step since the last call, oldest step first
     /// ([`CollisionEvents::drain`](crate::CollisionEvents::drain)): call it after
     /// [`advance`](Self::advance), however many steps the frame ran.
@@ -300,6 +339,7 @@ pub fn install_resources(world: &mut World) {
     world.init_resource::<IntegrationPasses>();
     world.init_resource::<crate::collide::WorldColliders>();
     world.init_resource::<crate::collide::CollisionEvents>();
+    world.init_resource::<crate::emit::EmitRequests>();
     world.init_resource::<PassTallies>();
 }
 

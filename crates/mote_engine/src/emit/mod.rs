@@ -17,8 +17,10 @@
 //! Emitters run in (effect id, emitter index) order and particle ids are handed out in that
 //! order, so ids, and so dumps and hashes, do not depend on query iteration order.
 
+mod request;
 mod shape;
 
+pub use request::{EmitRequest, EmitRequests, MAX_REQUEST_COUNT};
 pub use shape::{Shape, cone_direction, unit_sphere};
 
 use bevy_ecs::prelude::*;
@@ -394,7 +396,9 @@ pub fn sync_emitters(
 }
 
 /// Emits this step's particles: for each emitter in (effect, index) order, bursts due in
-/// `[t, t + dt)` then the whole part of the rate accumulator, capped by the effect's capacity.
+/// `[t, t + dt)` then the whole part of the rate accumulator; then the game's requests
+/// ([`EmitRequests`]) in request order; all capped by the effects' capacities and the budget.
+#[allow(clippy::too_many_arguments)]
 pub fn emit_particles(
     mut commands: Commands,
     mut emitters: Query<(&Emitter, &mut EmitterState)>,
@@ -402,6 +406,8 @@ pub fn emit_particles(
     mut ids: ResMut<ParticleIdAllocator>,
     clock: Res<SimClock>,
     budget: Option<Res<crate::budget::Budget>>,
+    table: Res<PerEffect<EmitParams>>,
+    mut requests: Option<ResMut<EmitRequests>>,
 ) {
     let dt = clock.dt;
     let budget = budget.map(|b| *b).unwrap_or_default();
@@ -471,6 +477,61 @@ pub fn emit_particles(
         }
         state.emitted += n;
         pending[emitter.effect.index()] += n;
+    }
+    if let Some(requests) = requests.as_mut() {
+        for (effect, request) in requests.take() {
+            let (Some(population), Some(params)) = (census.get_mut(effect), table.get(effect))
+            else {
+                requests.count_dropped(u64::from(request.count));
+                continue;
+            };
+            let template = match &request.settings {
+                Some(s) => s,
+                None => match params.emitters.get(request.emitter as usize) {
+                    Some(s) => s,
+                    None => {
+                        requests.count_dropped(u64::from(request.count));
+                        continue;
+                    }
+                },
+            };
+            if pending.len() <= effect.index() {
+                pending.resize(effect.index() + 1, 0);
+            }
+            let due = u64::from(request.count);
+            let room = u64::from(population.capacity)
+                .saturating_sub(u64::from(population.counts.alive))
+                .saturating_sub(pending[effect.index()]);
+            let fits = due.min(room);
+            let n = fits.min(room_alive).min(room_step);
+            room_alive -= n;
+            room_step -= n;
+            let counts = &mut population.counts;
+            counts.refused = counts.refused.saturating_add(due - fits);
+            counts.refused_budget = counts.refused_budget.saturating_add(fits - n);
+            let solve_state = population.solve_state;
+            let placed = EmitterSettings {
+                position: request.position,
+                ..template.clone()
+            };
+            let rng = requests.rng(effect, params.seed);
+            for _ in 0..n {
+                let (x, v, m, life, s) = placed.sample_particle(rng);
+                let particle =
+                    ParticleBundle::new(ids.allocate(), effect, x, v + request.velocity, m, life)
+                        .with_cross_section(s);
+                if solve_state {
+                    solving.push((
+                        particle,
+                        crate::components::SolveScratch::default(),
+                        crate::components::LastStep::default(),
+                    ));
+                } else {
+                    batch.push(particle);
+                }
+            }
+            pending[effect.index()] += n;
+        }
     }
     if !batch.is_empty() {
         commands.spawn_batch(batch);
