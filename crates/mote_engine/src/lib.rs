@@ -53,7 +53,7 @@ pub use collide::{
 };
 pub use components::{
     Age, Census, CrossSection, EffectId, Force, Lifetime, Mass, ParticleBundle, ParticleId,
-    PerEffect, Position, PreviousPosition, Velocity,
+    Particles, PerEffect, Position, PreviousPosition, Velocity,
 };
 pub use effect::advisor::attach_spring_network;
 pub use effect::{

@@ -211,5 +211,10 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
     );
 
     // Lifecycle: age, kill, remove non-finite, cull to capacity.
-    schedule.add_systems(lifecycle::lifecycle.in_set(MoteSystems::Lifecycle));
+    // Then the effects that have finished (nothing to emit, no particle alive).
+    schedule.add_systems(
+        (lifecycle::lifecycle, crate::effect::track_finished)
+            .chain()
+            .in_set(MoteSystems::Lifecycle),
+    );
 }

@@ -149,6 +149,74 @@ impl Simulation {
         self.world.insert_resource(budget);
     }
 
+    /// The settings of a live effect (valid from the moment it is spawned).
+    #[must_use]
+    pub fn effect_settings(&self, effect: EffectId) -> Option<&EffectSettings> {
+        let entity = self
+            .world
+            .get_resource::<crate::effect::EffectRegistry>()?
+            .entity(effect)?;
+        self.world
+            .get::<crate::effect::Effect>(entity)
+            .map(crate::effect::Effect::settings)
+    }
+
+    /// The emitter `index` of a live effect, to move it, change its settings, or (through
+    /// [`EmitterState`](crate::EmitterState), see [`set_emitting`](Self::set_emitting)) stop
+    /// it. Emitters exist from the moment their effect is spawned.
+    pub fn emitter_mut(
+        &mut self,
+        effect: EffectId,
+        index: u32,
+    ) -> Option<bevy_ecs::world::Mut<'_, crate::Emitter>> {
+        let mut q = self
+            .world
+            .query::<(bevy_ecs::entity::Entity, &crate::Emitter)>();
+        let entity = q
+            .iter(&self.world)
+            .find(|(_, e)| e.effect == effect && e.index == index)
+            .map(|(e, _)| e)?;
+        self.world.get_mut::<crate::Emitter>(entity)
+    }
+
+    /// Starts (`true`) or stops (`false`) every emitter of `effect`: a stopped emitter's clock
+    /// stands still and it emits nothing; the particles already out live on (stop and let
+    /// die). Returns the emitters changed.
+    pub fn set_emitting(&mut self, effect: EffectId, on: bool) -> usize {
+        let mut q = self
+            .world
+            .query::<(&crate::Emitter, &mut crate::EmitterState)>();
+        let mut n = 0;
+        for (e, mut state) in q.iter_mut(&mut self.world) {
+            if e.effect == effect {
+                state.playing = on;
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Despawns a live effect: its emitters and spring networks go at the next emit stage and
+    /// its particles at the next lifecycle stage (counted as orphans); its final counters stay
+    /// in [`EffectRegistry::retired`](crate::EffectRegistry::retired). Returns whether it was
+    /// live.
+    pub fn despawn_effect(&mut self, effect: EffectId) -> bool {
+        let entity = self
+            .world
+            .get_resource::<crate::effect::EffectRegistry>()
+            .and_then(|r| r.entity(effect));
+        entity.is_some_and(|e| self.world.despawn(e))
+    }
+
+    /// The effects that finished since the last call (nothing left to emit, last particle
+    /// dead), in the order they did ([`crate::effect::track_finished`]).
+    pub fn drain_finished_effects(&mut self) -> Vec<crate::effect::EffectFinished> {
+        self.world
+            .get_resource_mut::<crate::effect::EffectRegistry>()
+            .map(|mut r| r.drain_finished())
+            .unwrap_or_default()
+    }
+
     /// Queues a burst of particles for `effect` from gameplay ([`crate::emit::EmitRequest`]):
     /// applied by the next emit stage, after the effect's emitters, in the order of the
     /// calls. Checked now: a request with a bad value, for an effect that is not live, or

@@ -180,6 +180,11 @@ impl EffectId {
     }
 }
 
+/// The query filter that selects particles only: an entity with a [`ParticleId`] (the census
+/// gives one to every particle). An effect's own entity carries its [`EffectId`] too, so
+/// counting `EffectId`s counts it as well; `Query<&EffectId, Particles>` does not.
+pub type Particles = With<ParticleId>;
+
 /// Everything a particle is spawned with.
 #[derive(Bundle, Clone, Debug)]
 pub struct ParticleBundle {

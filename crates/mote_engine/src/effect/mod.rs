@@ -109,6 +109,10 @@ pub struct EffectSettings {
     /// Where a viewer's camera looks from. Default `None`: fit to the effect's bounds.
     #[serde(default)]
     pub view: Option<ViewSettings>,
+    /// Despawn the effect when it has finished: nothing left to emit (every emitter without a
+    /// rate and with every burst fired, or stopped) and no particle alive. Default false.
+    #[serde(default)]
+    pub despawn_when_finished: bool,
 }
 
 /// The preset schema version this Mote reads and writes.
@@ -148,6 +152,7 @@ impl Default for EffectSettings {
             structures: Vec::new(),
             render: RenderSettings::default(),
             view: None,
+            despawn_when_finished: false,
         }
     }
 }
@@ -695,6 +700,9 @@ pub struct EffectStats {
     pub refused_budget: u64,
     /// The integrator's solves.
     pub solver: SolverStats,
+    /// Whether the effect has finished: nothing left to emit and no particle alive
+    /// ([`track_finished`]).
+    pub finished: bool,
 }
 
 impl EffectStats {
@@ -711,6 +719,7 @@ impl EffectStats {
             refused: counts.refused,
             refused_budget: counts.refused_budget,
             solver,
+            finished: false,
         }
     }
 
@@ -728,7 +737,13 @@ impl EffectStats {
             .get_resource::<PerEffect<SolverStats>>()
             .and_then(|s| s.get(id).copied())
             .unwrap_or_default();
-        Some(Self::compose(counts, solver))
+        let finished = world
+            .get_resource::<EffectRegistry>()
+            .is_some_and(|r| r.is_finished(id));
+        Some(Self {
+            finished,
+            ..Self::compose(counts, solver)
+        })
     }
 }
 
@@ -808,12 +823,16 @@ pub struct EffectRegistry {
     slots: PerEffect<Registered>,
     retired: Vec<(EffectId, EffectStats)>,
     next_id: u32,
+    finished_events: Vec<EffectFinished>,
 }
 
 #[derive(Clone, Copy, Debug)]
 struct Registered {
     entity: Entity,
     generation: u64,
+    /// Whether the effect has finished ([`track_finished`]).
+    finished: bool,
+    despawn_when_finished: bool,
 }
 
 impl EffectRegistry {
@@ -845,6 +864,92 @@ impl EffectRegistry {
     #[must_use]
     pub fn retired(&self) -> &[(EffectId, EffectStats)] {
         &self.retired
+    }
+
+    /// Whether a live effect has finished: nothing left to emit and no particle alive
+    /// ([`track_finished`]).
+    #[must_use]
+    pub fn is_finished(&self, id: EffectId) -> bool {
+        self.slots.get(id).is_some_and(|r| r.finished)
+    }
+
+    /// Effects that finished since the last call, in the order they did (each once per
+    /// time it finishes).
+    pub fn drain_finished(&mut self) -> Vec<EffectFinished> {
+        std::mem::take(&mut self.finished_events)
+    }
+}
+
+/// An effect finished: its emitters had nothing left to emit and its last particle died.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EffectFinished {
+    /// The effect.
+    pub effect: EffectId,
+    /// The step (the clock's step count once it ran) and time (s) at its end.
+    pub step: u64,
+    /// Simulated time at the end of that step (s).
+    pub time: f64,
+}
+
+/// Last system of the lifecycle stage: marks the effects that have finished, that is with no
+/// particle alive and nothing left to emit (every emitter stopped, or without a rate and with
+/// every burst fired; no gameplay request or structure waiting), reports each in
+/// [`EffectRegistry::drain_finished`] on the step its last particle died, and despawns those
+/// whose settings say `despawn_when_finished`. An effect that has particles or emission
+/// again (a reload, an emitter played again, a gameplay request) is no longer finished.
+pub fn track_finished(world: &mut World) {
+    let Some(registry) = world.get_resource::<EffectRegistry>() else {
+        return;
+    };
+    let ids: Vec<EffectId> = registry.ids().collect();
+    if ids.is_empty() {
+        return;
+    }
+    let mut busy = vec![false; ids.iter().map(|i| i.index() + 1).max().unwrap_or(0)];
+    let mut q = world.query::<(&crate::emit::Emitter, &crate::emit::EmitterState)>();
+    for (e, state) in q.iter(world) {
+        if !state.is_exhausted(&e.settings)
+            && let Some(b) = busy.get_mut(e.effect.index())
+        {
+            *b = true;
+        }
+    }
+    let requests = world.get_resource::<crate::emit::EmitRequests>();
+    let structures = world.get_resource::<PerEffect<PendingStructures>>();
+    let census = world.resource::<Census>();
+    let mut now_finished = Vec::new();
+    for &id in &ids {
+        let alive = census.get(id).map_or(0, |p| p.counts.alive);
+        let waiting = requests.is_some_and(|r| r.waiting_for(id))
+            || structures.is_some_and(|s| s.get(id).is_some_and(|p| !p.0.is_empty()));
+        now_finished.push((id, alive == 0 && !busy[id.index()] && !waiting));
+    }
+    let clock = world
+        .get_resource::<crate::clock::SimClock>()
+        .copied()
+        .unwrap_or_default();
+    let mut despawn = Vec::new();
+    let mut registry = world.resource_mut::<EffectRegistry>();
+    for (id, finished) in now_finished {
+        let Some(r) = registry.slots.get_mut(id) else {
+            continue;
+        };
+        let newly = finished && !r.finished;
+        r.finished = finished;
+        if newly {
+            if r.despawn_when_finished {
+                despawn.push(r.entity);
+            }
+            registry.finished_events.push(EffectFinished {
+                effect: id,
+                // The clock moves on after the lifecycle stage: this step ends at step + 1.
+                step: clock.step + 1,
+                time: clock.time + clock.dt,
+            });
+        }
+    }
+    for e in despawn {
+        world.despawn(e);
     }
 }
 
@@ -916,10 +1021,34 @@ fn install(
     world
         .resource_mut::<PerEffect<RenderSettings>>()
         .insert(id, params.render);
-    world
-        .resource_mut::<EffectRegistry>()
+    let finished = world
+        .resource::<EffectRegistry>()
         .slots
-        .insert(id, Registered { entity, generation });
+        .get(id)
+        .is_some_and(|r| r.finished && !fresh);
+    world.resource_mut::<EffectRegistry>().slots.insert(
+        id,
+        Registered {
+            entity,
+            generation,
+            finished,
+            despawn_when_finished: settings.despawn_when_finished,
+        },
+    );
+    if fresh {
+        // The emitters exist from the moment the effect does (a game can place them before
+        // the first step); any left from another entity under this id go.
+        let mut q = world.query::<(Entity, &crate::emit::Emitter)>();
+        let old: Vec<Entity> = q
+            .iter(world)
+            .filter(|(_, e)| e.effect == id)
+            .map(|(e, _)| e)
+            .collect();
+        for e in old {
+            world.despawn(e);
+        }
+        crate::emit::spawn_emitters(world, id);
+    }
 }
 
 /// Empties every stage's entry of effect `id`, keeping its final counters in

@@ -276,7 +276,15 @@ pub struct EmitterState {
     /// Particles this emitter could not emit: its effect was at capacity, or the
     /// simulation's [`Budget`](crate::Budget) was reached.
     pub refused: u64,
+    /// Whether it emits: a stopped emitter's clock stands still and it emits nothing (bursts
+    /// due later fire after it plays again). Default true.
+    #[serde(default = "playing")]
+    pub playing: bool,
     rng: Pcg32,
+}
+
+fn playing() -> bool {
+    true
 }
 
 impl EmitterState {
@@ -288,8 +296,21 @@ impl EmitterState {
             accumulator: 0.0,
             emitted: 0,
             refused: 0,
+            playing: true,
             rng: Pcg32::seed_from_u64(stream_seed(effect_seed, index)),
         }
+    }
+
+    /// Whether the emitter has nothing left to emit: it is stopped, or it has no rate and
+    /// every burst of `settings` has fired.
+    #[must_use]
+    pub fn is_exhausted(&self, settings: &EmitterSettings) -> bool {
+        !self.playing
+            || (settings.rate == 0.0
+                && settings
+                    .bursts
+                    .iter()
+                    .all(|b| b.time < self.elapsed - TIME_SLACK))
     }
 }
 
@@ -337,6 +358,33 @@ impl EmitParams {
             fresh: true,
             synced,
         }
+    }
+}
+
+/// Spawns the emitter entities of a new effect `id` (in index order), so that they exist from
+/// the moment the effect is spawned, and marks its entry synced.
+pub(crate) fn spawn_emitters(world: &mut World, id: EffectId) {
+    let Some(params) = world
+        .get_resource_mut::<PerEffect<EmitParams>>()
+        .and_then(|mut t| {
+            t.get_mut(id).map(|p| {
+                p.fresh = false;
+                p.clone()
+            })
+        })
+    else {
+        return;
+    };
+    for (index, settings) in params.emitters.iter().enumerate() {
+        let index = index as u32;
+        world.spawn((
+            Emitter {
+                effect: id,
+                index,
+                settings: settings.clone(),
+            },
+            EmitterState::new(params.seed, index),
+        ));
     }
 }
 
@@ -426,6 +474,9 @@ pub fn emit_particles(
         let Some(population) = census.get_mut(emitter.effect) else {
             continue;
         };
+        if !state.playing {
+            continue;
+        }
         let start = state.elapsed;
         let end = start + dt;
         let mut due: u64 = emitter

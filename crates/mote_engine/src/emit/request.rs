@@ -137,6 +137,12 @@ impl EmitRequests {
         self.dropped
     }
 
+    /// Whether a request for `effect` is waiting.
+    #[must_use]
+    pub fn waiting_for(&self, effect: EffectId) -> bool {
+        self.queue.iter().any(|(e, r)| *e == effect && r.count > 0)
+    }
+
     pub(super) fn take(&mut self) -> Vec<(EffectId, EmitRequest)> {
         std::mem::take(&mut self.queue)
     }

@@ -1,0 +1,156 @@
+//! A handle on a running effect: emitters, settings and stats are there from the moment the
+//! effect is spawned; emitting starts and stops from Rust (stop and let die); a finished
+//! effect (nothing left to emit, last particle dead) is reported on the step its last
+//! particle dies, in its stats and as an event, and despawned when its settings say so.
+
+mod common;
+
+use mote::prelude::*;
+use mote::{Burst, EmitterSettings, Particles, Span};
+
+fn burst_effect(lifetime: f32) -> EffectSettings {
+    EffectSettings {
+        emitters: vec![EmitterSettings {
+            position: Vec3::new(0.0, 1.0, 0.0),
+            bursts: vec![Burst {
+                time: 0.0,
+                count: 50,
+            }],
+            speed: Span(0.0, 0.0),
+            mass: Span(1.0, 1.0),
+            lifetime: Span(lifetime, lifetime),
+            ..EmitterSettings::default()
+        }],
+        ..EffectSettings::default()
+    }
+}
+
+fn sim() -> Simulation {
+    Simulation::new(StepConfig {
+        dt: 0.125,
+        max_steps_per_frame: 8,
+    })
+    .unwrap()
+}
+
+#[test]
+fn emitters_settings_and_stats_exist_from_the_spawn() {
+    let mut sim = sim();
+    let (_, id) = sim.spawn_effect(burst_effect(1.0)).unwrap();
+    // Before any step.
+    assert_eq!(sim.effect_stats(id).unwrap().alive, 0);
+    assert_eq!(sim.effect_settings(id).unwrap().emitters.len(), 1);
+    // Move the emitter before the first step: the burst comes out where it was put.
+    sim.emitter_mut(id, 0).unwrap().settings.position = Vec3::new(5.0, 2.0, 0.0);
+    assert!(sim.emitter_mut(id, 1).is_none());
+    sim.step();
+    let mut q = sim
+        .world_mut()
+        .query_filtered::<(&Position, &mote::EffectId), Particles>();
+    let xs: Vec<Vec3> = q.iter(sim.world()).map(|(x, _)| x.0).collect();
+    assert_eq!(
+        xs.len(),
+        50,
+        "the filter counts particles, not the effect entity"
+    );
+    assert!(xs.iter().all(|x| *x == Vec3::new(5.0, 2.0, 0.0)));
+    // Without the filter the effect's own entity is counted too.
+    let all = sim
+        .world_mut()
+        .query::<&mote::EffectId>()
+        .iter(sim.world())
+        .count();
+    assert_eq!(all, 51);
+}
+
+#[test]
+fn a_finished_effect_is_reported_on_the_step_its_last_particle_dies() {
+    let mut sim = sim();
+    // Lifetime 0.5 s = 4 steps of 1/8 s; the burst fires in step 1, so the particles die in
+    // step 4 (age 0.5 >= 0.5): the effect finishes then, not before.
+    let (_, id) = sim.spawn_effect(burst_effect(0.5)).unwrap();
+    for step in 1..=3 {
+        sim.step();
+        assert!(!sim.effect_stats(id).unwrap().finished, "step {step}");
+        assert!(sim.drain_finished_effects().is_empty());
+    }
+    sim.step();
+    let stats = sim.effect_stats(id).unwrap();
+    assert!(stats.finished && stats.alive == 0 && stats.expired == 50);
+    let events = sim.drain_finished_effects();
+    assert_eq!(events.len(), 1);
+    assert_eq!((events[0].effect, events[0].step), (id, 4));
+    assert!((events[0].time - 0.5).abs() < 1e-12);
+    // Reported once.
+    sim.step();
+    assert!(sim.drain_finished_effects().is_empty());
+    // A gameplay burst brings it back; it finishes again when those die.
+    sim.emit(id, mote::emit::EmitRequest::at(Vec3::ZERO, 3))
+        .unwrap();
+    sim.step();
+    assert!(!sim.effect_stats(id).unwrap().finished);
+    for _ in 0..4 {
+        sim.step();
+    }
+    assert_eq!(sim.drain_finished_effects().len(), 1);
+}
+
+#[test]
+fn stop_emitting_and_let_die_then_despawn_when_finished() {
+    let mut settings = burst_effect(0.5);
+    settings.emitters[0].rate = 80.0; // 10 a step: never finishes while it emits
+    settings.despawn_when_finished = true;
+    let mut sim = sim();
+    let (entity, id) = sim.spawn_effect(settings).unwrap();
+    for _ in 0..10 {
+        sim.step();
+    }
+    assert!(!sim.effect_stats(id).unwrap().finished);
+    assert_eq!(sim.set_emitting(id, false), 1);
+    // The particles out live on and die within their 4 steps; no new one comes.
+    let spawned = sim.effect_stats(id).unwrap().spawned;
+    for _ in 0..3 {
+        sim.step();
+        assert_eq!(sim.effect_stats(id).unwrap().spawned, spawned);
+    }
+    sim.step();
+    assert_eq!(sim.drain_finished_effects().len(), 1);
+    // Despawned on finishing: the entity is gone and the next step retires the effect.
+    assert!(sim.world().get_entity(entity).is_err());
+    sim.step();
+    assert!(sim.effect_stats(id).is_none());
+    let retired = sim
+        .world()
+        .resource::<mote::EffectRegistry>()
+        .retired()
+        .to_vec();
+    assert_eq!(retired.len(), 1);
+    assert_eq!(retired[0].1.spawned, spawned);
+    assert_eq!(retired[0].1.expired, spawned);
+}
+
+#[test]
+fn a_stopped_emitter_plays_again_where_its_clock_stood() {
+    let mut settings = burst_effect(100.0);
+    settings.emitters[0].bursts = vec![Burst {
+        time: 0.5,
+        count: 7,
+    }];
+    let mut sim = sim();
+    let (_, id) = sim.spawn_effect(settings).unwrap();
+    sim.set_emitting(id, false);
+    for _ in 0..20 {
+        sim.step();
+    }
+    assert_eq!(sim.effect_stats(id).unwrap().spawned, 0);
+    sim.set_emitting(id, true);
+    // Its clock starts at 0 now: the burst at 0.5 s fires in the 5th step from here.
+    for _ in 0..4 {
+        sim.step();
+    }
+    assert_eq!(sim.effect_stats(id).unwrap().spawned, 0);
+    sim.step();
+    assert_eq!(sim.effect_stats(id).unwrap().spawned, 7);
+    assert!(sim.despawn_effect(id));
+    assert!(!sim.despawn_effect(id));
+}
