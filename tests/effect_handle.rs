@@ -12,10 +12,7 @@ fn burst_effect(lifetime: f32) -> EffectSettings {
     EffectSettings {
         emitters: vec![EmitterSettings {
             position: Vec3::new(0.0, 1.0, 0.0),
-            bursts: vec![Burst {
-                time: 0.0,
-                count: 50,
-            }],
+            bursts: vec![Burst::once(0.0, 50)],
             speed: Span(0.0, 0.0),
             mass: Span(1.0, 1.0),
             lifetime: Span(lifetime, lifetime),
@@ -132,10 +129,7 @@ fn stop_emitting_and_let_die_then_despawn_when_finished() {
 #[test]
 fn a_stopped_emitter_plays_again_where_its_clock_stood() {
     let mut settings = burst_effect(100.0);
-    settings.emitters[0].bursts = vec![Burst {
-        time: 0.5,
-        count: 7,
-    }];
+    settings.emitters[0].bursts = vec![Burst::once(0.5, 7)];
     let mut sim = sim();
     let (_, id) = sim.spawn_effect(settings).unwrap();
     sim.set_emitting(id, false);

@@ -73,16 +73,7 @@ fn rate_count_is_floor_of_rate_times_time() {
 #[test]
 fn bursts_add_their_count_in_the_step_containing_their_time() {
     let dt = 0.1;
-    let bursts = vec![
-        Burst {
-            time: 0.0,
-            count: 5,
-        },
-        Burst {
-            time: 0.35,
-            count: 7,
-        },
-    ];
+    let bursts = vec![Burst::once(0.0, 5), Burst::once(0.35, 7)];
     // Steps cover [0, 0.1), [0.1, 0.2), [0.2, 0.3), [0.3, 0.4): the second burst is in step 4.
     assert_eq!(count_after(0.0, dt, 1, bursts.clone()), 5);
     assert_eq!(count_after(0.0, dt, 3, bursts.clone()), 5);
@@ -91,10 +82,7 @@ fn bursts_add_their_count_in_the_step_containing_their_time() {
     assert_eq!(count_after(20.0, dt, 10, bursts), 32);
     // A burst exactly on a step boundary: 0.3 s is the start of step 4 ([0.3, 0.4)), although
     // the emitter clock 0.1 + 0.1 + 0.1 is 0.30000000000000004 in floating point.
-    let on_boundary = vec![Burst {
-        time: 0.3,
-        count: 4,
-    }];
+    let on_boundary = vec![Burst::once(0.3, 4)];
     assert_eq!(count_after(0.0, dt, 3, on_boundary.clone()), 0);
     assert_eq!(count_after(0.0, dt, 4, on_boundary), 4);
 }
@@ -105,10 +93,7 @@ fn burst_of(settings: EmitterSettings, n: u32, seed: u64) -> Vec<(Vec3, Vec3, f3
     let origin = settings.position;
     let e = EmitterSettings {
         rate: 0.0,
-        bursts: vec![Burst {
-            time: 0.0,
-            count: n,
-        }],
+        bursts: vec![Burst::once(0.0, n)],
         ..settings
     };
     let (mut sim, _) = sim_with(effect(vec![e.clone()], seed), 1.0 / 60.0);
@@ -277,10 +262,7 @@ fn same_seed_same_particles_other_seed_others() {
 fn ids_follow_emission_order_across_emitters() {
     // Two emitters of one effect: ids are handed out emitter by emitter, step by step.
     let mut first = emitter(0.0);
-    first.bursts = vec![Burst {
-        time: 0.0,
-        count: 3,
-    }];
+    first.bursts = vec![Burst::once(0.0, 3)];
     first.position = Vec3::new(-1.0, 0.0, 0.0);
     let mut second = first.clone();
     second.position = Vec3::new(1.0, 0.0, 0.0);

@@ -68,17 +68,11 @@ fn a_reload_keeps_what_the_game_moved_and_takes_what_the_edit_changed() {
 #[test]
 fn bursts_the_game_added_survive_an_edit_of_the_presets_bursts() {
     let mut authored = emitter(0.0, 0.0);
-    authored.bursts = vec![Burst {
-        time: 100.0,
-        count: 1,
-    }];
+    authored.bursts = vec![Burst::once(100.0, 1)];
     let (mut sim, id) = sim_with(effect(authored.clone()), 0.125);
     sim.step();
     // The game asks for a burst of 5 at emitter time 0.5 s.
-    let requested = Burst {
-        time: 0.5,
-        count: 5,
-    };
+    let requested = Burst::once(0.5, 5);
     {
         let mut q = sim.world_mut().query::<&mut Emitter>();
         for mut e in q.iter_mut(sim.world_mut()) {
@@ -87,23 +81,11 @@ fn bursts_the_game_added_survive_an_edit_of_the_presets_bursts() {
     }
     // The edit replaces the preset's burst by another one.
     let mut edited = authored.clone();
-    edited.bursts = vec![Burst {
-        time: 200.0,
-        count: 2,
-    }];
+    edited.bursts = vec![Burst::once(200.0, 2)];
     sim.reload_effect(id, effect(edited)).unwrap();
     sim.step();
     let bursts = the_emitter(&mut sim).bursts;
-    assert_eq!(
-        bursts,
-        vec![
-            Burst {
-                time: 200.0,
-                count: 2
-            },
-            requested
-        ]
-    );
+    assert_eq!(bursts, vec![Burst::once(200.0, 2), requested]);
     // The requested burst fires at emitter time 0.5 s: 5 particles by 1 s.
     for _ in 0..5 {
         sim.step();

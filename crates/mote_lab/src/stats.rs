@@ -292,10 +292,7 @@ mod tests {
             dt: 1.0 / 64.0,
             emitters: vec![EmitterSettings {
                 position: glam::Vec3::new(0.0, 5.0, 0.0),
-                bursts: vec![Burst {
-                    time: 0.0,
-                    count: 10,
-                }],
+                bursts: vec![Burst::once(0.0, 10)],
                 speed: Span::constant(0.0),
                 mass: Span::constant(2.0),
                 lifetime: Span::constant(1.0),

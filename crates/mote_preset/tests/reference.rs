@@ -487,10 +487,11 @@ fn emitter(shape: Shape) -> EmitterSettings {
     EmitterSettings {
         position: v3(0.0, 0.5, 0.0),
         rate: 100.0,
-        bursts: vec![Burst {
-            time: 0.5,
-            count: 50,
-        }],
+        rate_keys: vec![(0.0, 100.0), (1.0, 50.0)],
+        delay: 0.1,
+        duration: Some(5.0),
+        looping: true,
+        bursts: vec![Burst::once(0.5, 50), Burst::repeating(0.2, 10, 3, 0.5)],
         shape,
         direction: Vec3::Y,
         spread: 0.3,

@@ -285,7 +285,8 @@ impl EffectSettings {
         }
         let spawn = u64::from(budget.max_spawn_per_step);
         for (i, e) in self.emitters.iter().enumerate() {
-            let per_step = (e.rate * self.dt).ceil();
+            let top = e.rate_keys.iter().map(|k| k.1).fold(e.rate, f64::max);
+            let per_step = (top * self.dt).ceil();
             if per_step > spawn as f64 {
                 v.fail(
                     &format!("emitters[{i}].rate"),
@@ -297,6 +298,25 @@ impl EffectSettings {
                 );
             }
             for (j, b) in e.bursts.iter().enumerate() {
+                // Repetitions closer than a step fire together.
+                let together = if b.repeat != 1 && b.interval > 0.0 {
+                    (self.dt / b.interval).ceil().max(1.0)
+                } else {
+                    1.0
+                };
+                if f64::from(b.count) * together > spawn as f64 {
+                    v.fail(
+                        &format!("emitters[{i}].bursts[{j}].interval"),
+                        format!(
+                            "a burst of {} every {} s fires {} per step of {} s, over the \
+                             budget's max_spawn_per_step {spawn}",
+                            b.count,
+                            b.interval,
+                            f64::from(b.count) * together,
+                            self.dt
+                        ),
+                    );
+                }
                 if u64::from(b.count) > spawn {
                     v.fail(
                         &format!("emitters[{i}].bursts[{j}].count"),

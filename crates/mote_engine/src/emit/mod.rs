@@ -19,6 +19,7 @@
 
 mod request;
 mod shape;
+pub mod timeline;
 
 pub use request::{EmitRequest, EmitRequests, MAX_REQUEST_COUNT};
 pub use shape::{Shape, cone_direction, unit_sphere};
@@ -90,14 +91,50 @@ impl Span {
     }
 }
 
-/// `count` particles emitted at once when the emitter's clock reaches `time`.
+/// `count` particles emitted at once when the emitter's local time reaches `time`, and again
+/// every `interval` seconds, `repeat` times in all ([`timeline`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Burst {
-    /// Emitter time of the burst (s), >= 0.
+    /// Local time of the first burst (s), >= 0.
     pub time: f64,
     /// Number of particles.
     pub count: u32,
+    /// How many times it fires: 1 (default) once; `n` at `time + k interval`, `k < n`; 0 for
+    /// ever.
+    #[serde(default = "once")]
+    pub repeat: u32,
+    /// Seconds between repetitions, > 0 when `repeat` is not 1. Default 0.
+    #[serde(default)]
+    pub interval: f64,
+}
+
+fn once() -> u32 {
+    1
+}
+
+impl Burst {
+    /// `count` particles once, at local time `time` (s).
+    #[must_use]
+    pub fn once(time: f64, count: u32) -> Self {
+        Self {
+            time,
+            count,
+            repeat: 1,
+            interval: 0.0,
+        }
+    }
+
+    /// `count` particles at `time + k interval` for `k < repeat` (0: for ever).
+    #[must_use]
+    pub fn repeating(time: f64, count: u32, repeat: u32, interval: f64) -> Self {
+        Self {
+            time,
+            count,
+            repeat,
+            interval,
+        }
+    }
 }
 
 /// What one emitter spawns, and how often.
@@ -108,9 +145,22 @@ pub struct EmitterSettings {
     /// [`Emitter::settings`].
     #[serde(default)]
     pub position: Vec3,
-    /// Continuous rate (particles/s), >= 0. Default 0.
+    /// Continuous rate (particles/s), >= 0. Default 0. Ignored when `rate_keys` are given.
     #[serde(default)]
     pub rate: f64,
+    /// Rate over local time: keys `(t s, rate 1/s)`, `t` increasing from >= 0, linear between
+    /// keys and held outside them ([`timeline`]). Default none: the constant `rate`.
+    #[serde(default)]
+    pub rate_keys: Vec<(f64, f64)>,
+    /// Seconds after the emitter starts before it emits, >= 0. Default 0.
+    #[serde(default)]
+    pub delay: f64,
+    /// Seconds it emits for (after the delay), > 0. Default none: for ever.
+    #[serde(default)]
+    pub duration: Option<f64>,
+    /// With a duration: start over when it ends (bursts and rate again). Default false.
+    #[serde(default)]
+    pub looping: bool,
     /// Bursts at given emitter times. Default none.
     #[serde(default)]
     pub bursts: Vec<Burst>,
@@ -149,6 +199,10 @@ impl Default for EmitterSettings {
         Self {
             position: Vec3::ZERO,
             rate: 0.0,
+            rate_keys: Vec::new(),
+            delay: 0.0,
+            duration: None,
+            looping: false,
             bursts: Vec::new(),
             shape: Shape::Point,
             direction: Vec3::Y,
@@ -173,8 +227,39 @@ impl EmitterSettings {
             );
         }
         v.each("bursts", &self.bursts, |v, b| {
-            v.non_negative("time", b.time)
+            v.non_negative("time", b.time);
+            if b.repeat != 1 {
+                v.positive("interval", b.interval);
+            } else {
+                v.non_negative("interval", b.interval);
+            }
         });
+        let mut last = f64::NEG_INFINITY;
+        v.each("rate_keys", &self.rate_keys, |v, &(t, r)| {
+            if !(t.is_finite() && t >= 0.0 && t > last) {
+                v.fail(
+                    "[0]",
+                    format!("key times must be finite, >= 0 and increasing (got {t})"),
+                );
+            }
+            if !(r.is_finite() && (0.0..=MAX_RATE).contains(&r)) {
+                v.fail(
+                    "[1]",
+                    format!("a rate must lie in [0, {MAX_RATE}] particles/s (got {r})"),
+                );
+            }
+            last = t;
+        });
+        v.non_negative("delay", self.delay);
+        if let Some(d) = self.duration {
+            v.positive("duration", d);
+        }
+        if self.looping && self.duration.is_none() {
+            v.fail(
+                "looping",
+                "looping needs a duration (the length of one cycle)",
+            );
+        }
         v.field("shape", |v| self.shape.validate(v));
         v.direction("direction", self.direction);
         v.in_range("spread", self.spread.into(), 0.0, std::f64::consts::PI);
@@ -205,6 +290,10 @@ impl EmitterSettings {
         take_changed!(
             position,
             rate,
+            rate_keys,
+            delay,
+            duration,
+            looping,
             shape,
             direction,
             spread,
@@ -305,12 +394,7 @@ impl EmitterState {
     /// every burst of `settings` has fired.
     #[must_use]
     pub fn is_exhausted(&self, settings: &EmitterSettings) -> bool {
-        !self.playing
-            || (settings.rate == 0.0
-                && settings
-                    .bursts
-                    .iter()
-                    .all(|b| b.time < self.elapsed - TIME_SLACK))
+        !self.playing || timeline::exhausted(settings, self.elapsed)
     }
 }
 
@@ -479,14 +563,8 @@ pub fn emit_particles(
         }
         let start = state.elapsed;
         let end = start + dt;
-        let mut due: u64 = emitter
-            .settings
-            .bursts
-            .iter()
-            .filter(|b| b.time >= start - TIME_SLACK && b.time < end - TIME_SLACK)
-            .map(|b| u64::from(b.count))
-            .sum();
-        state.accumulator += emitter.settings.rate * dt;
+        let (mut due, integral) = timeline::due(&emitter.settings, start, dt);
+        state.accumulator += integral;
         // The slack absorbs the round-off of summing dt, so an integer r T counts whole.
         let whole = (state.accumulator + TIME_SLACK).floor();
         state.accumulator = (state.accumulator - whole).max(0.0);
