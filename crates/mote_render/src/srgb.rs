@@ -74,6 +74,23 @@ pub fn encode_into(linear: &[f32], out: &mut [u8]) {
     }
 }
 
+/// Encodes pixels of linear RGB (the fourth lane ignored) to 8-bit sRGB, three bytes each:
+/// the same codes as [`encode_into`], without branches (the channels are clamped to `[0, 1]`
+/// together, a NaN to 0, and `x = 1` reads the table's last entry, 255).
+pub fn encode_rgba_into(linear: &[glam::Vec4], out: &mut [u8]) {
+    let t = tables();
+    let lut = &t.lut[..=LUT];
+    for (o, p) in out.chunks_exact_mut(3).zip(linear) {
+        // `max` first: a NaN lane gives its second operand, 0.
+        let x = p.max(glam::Vec4::ZERO).min(glam::Vec4::ONE);
+        let i = (x * LUT as f32).as_uvec4();
+        for (o, (x, i)) in o.iter_mut().zip([(x.x, i.x), (x.y, i.y), (x.z, i.z)]) {
+            let c = lut[i as usize];
+            *o = c + u8::from(x >= t.thresholds[usize::from(c)]);
+        }
+    }
+}
+
 /// The 8-bit sRGB code of one linear channel value.
 #[must_use]
 pub fn to_srgb8(x: f32) -> u8 {
