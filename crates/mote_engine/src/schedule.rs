@@ -157,6 +157,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             forces::structures::move_pins,
             collide::move_colliders,
             emit::sync_emitters,
+            emit::follow_entities,
             emit::emit_particles,
         )
             .chain()

@@ -499,6 +499,7 @@ fn emitter(shape: Shape) -> EmitterSettings {
         mass: Span(0.01, 0.02),
         lifetime: Span(1.0, 2.0),
         cross_section: Span(0.5, 1.5),
+        inherit_velocity: 0.5,
     }
 }
 

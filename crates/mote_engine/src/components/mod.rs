@@ -180,10 +180,11 @@ impl EffectId {
     }
 }
 
-/// The query filter that selects particles only: an entity with a [`ParticleId`] (the census
-/// gives one to every particle). An effect's own entity carries its [`EffectId`] too, so
-/// counting `EffectId`s counts it as well; `Query<&EffectId, Particles>` does not.
-pub type Particles = With<ParticleId>;
+/// The query filter that selects particles only: an entity with a [`Position`] and an
+/// [`EffectId`] (the census's definition). An effect's own entity carries its `EffectId` but
+/// no position, and other positioned entities (an attractor's anchor, an entity an emitter
+/// follows) carry a position but no `EffectId`: `Query<&Position, Particles>` sees neither.
+pub type Particles = (With<Position>, With<EffectId>);
 
 /// Everything a particle is spawned with.
 #[derive(Bundle, Clone, Debug)]

@@ -184,6 +184,10 @@ pub struct EmitterSettings {
     /// drag is this times the effect's. Default `(1.0, 1.0)`.
     #[serde(default = "unit_span")]
     pub cross_section: Span,
+    /// Fraction of the emitter's own velocity (inferred from its motion over the step) each
+    /// particle inherits, in [0, 1]. Default 0.
+    #[serde(default)]
+    pub inherit_velocity: f32,
 }
 
 fn unit_span() -> Span {
@@ -211,6 +215,7 @@ impl Default for EmitterSettings {
             mass: Span::constant(1.0),
             lifetime: Span::constant(1.0),
             cross_section: unit_span(),
+            inherit_velocity: 0.0,
         }
     }
 }
@@ -272,6 +277,7 @@ impl EmitterSettings {
         self.cross_section.validate(v, "cross_section", |v, lo| {
             v.non_negative("cross_section", lo)
         });
+        v.in_range("inherit_velocity", self.inherit_velocity.into(), 0.0, 1.0);
     }
 
     /// A hot reload of a live emitter (`self`, as the game may have changed it) from the preset's
@@ -300,7 +306,8 @@ impl EmitterSettings {
             speed,
             mass,
             lifetime,
-            cross_section
+            cross_section,
+            inherit_velocity
         );
         if after.bursts != before.bursts {
             let mut authored = before.bursts.clone();
@@ -350,6 +357,9 @@ pub struct Emitter {
     pub index: u32,
     /// What and how to emit; the position may be moved by game code every frame.
     pub settings: EmitterSettings,
+    /// An entity with a [`Position`](crate::Position) the emitter follows: at each emit stage
+    /// its position becomes the emitter's ([`follow_entities`]). Default none.
+    pub follow: Option<Entity>,
 }
 
 /// Run-time state of an emitter: kept across hot reloads of its effect; serialisable with the
@@ -369,6 +379,9 @@ pub struct EmitterState {
     /// due later fire after it plays again). Default true.
     #[serde(default = "playing")]
     pub playing: bool,
+    /// Where the emitter was at its last emission (m): the start of its path over the step.
+    #[serde(default)]
+    pub last_position: Option<Vec3>,
     rng: Pcg32,
 }
 
@@ -386,6 +399,7 @@ impl EmitterState {
             emitted: 0,
             refused: 0,
             playing: true,
+            last_position: None,
             rng: Pcg32::seed_from_u64(stream_seed(effect_seed, index)),
         }
     }
@@ -466,9 +480,30 @@ pub(crate) fn spawn_emitters(world: &mut World, id: EffectId) {
                 effect: id,
                 index,
                 settings: settings.clone(),
+                follow: None,
             },
             EmitterState::new(params.seed, index),
         ));
+    }
+}
+
+/// Emit stage, before emission: each emitter that follows an entity
+/// ([`Emitter::follow`]) takes that entity's position; one whose entity is gone (or has no
+/// position) stays where it was and stops following.
+pub fn follow_entities(mut emitters: Query<&mut Emitter>, positions: Query<&crate::Position>) {
+    for mut e in &mut emitters {
+        let Some(target) = e.follow else {
+            continue;
+        };
+        match positions.get(target) {
+            Ok(p) if p.0.is_finite() => {
+                if e.settings.position != p.0 {
+                    e.settings.position = p.0;
+                }
+            }
+            Ok(_) => {}
+            Err(_) => e.follow = None,
+        }
     }
 }
 
@@ -519,6 +554,7 @@ pub fn sync_emitters(
                         effect: id,
                         index,
                         settings: settings.clone(),
+                        follow: None,
                     },
                     EmitterState::new(params.seed, index),
                 ));
@@ -590,10 +626,30 @@ pub fn emit_particles(
         counts.refused = counts.refused.saturating_add(due - fits);
         counts.refused_budget = counts.refused_budget.saturating_add(fits - n);
         let solve_state = population.solve_state;
-        for _ in 0..n {
-            let (x, v, m, life, s) = emitter.settings.sample_particle(&mut state.rng);
-            let particle = ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)
+        // The emitter's path over the step that ended now, from where it last emitted.
+        let p1 = emitter.settings.position;
+        let p0 = state.last_position.unwrap_or(p1);
+        state.last_position = Some(p1);
+        let moved = p0 != p1 && n > 0;
+        let u = (p1 - p0) / dt as f32;
+        let inherit = emitter.settings.inherit_velocity * u;
+        for j in 0..n {
+            let (mut x, mut v, m, life, s) = emitter.settings.sample_particle(&mut state.rng);
+            let mut age = 0.0;
+            if moved {
+                // Particle j of n was born at the fraction f = (j + 1/2) / n of the path, a
+                // time (1 - f) dt ago, and has moved on since at its own velocity.
+                let f = (j as f32 + 0.5) / n as f32;
+                let back = (1.0 - f) * dt as f32;
+                if emitter.settings.inherit_velocity != 0.0 {
+                    v += inherit;
+                }
+                x += (f - 1.0) * (p1 - p0) + v * back;
+                age = f64::from(back);
+            }
+            let mut particle = ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)
                 .with_cross_section(s);
+            particle.age = crate::components::Age(age);
             if solve_state {
                 solving.push((
                     particle,
