@@ -76,14 +76,7 @@ fn a_followed_entity_leaves_a_continuous_trail_on_its_path() {
             ts.sort_by(f32::total_cmp);
             assert!(ts[0] < 0.01 && ts[99] > 0.99, "{} .. {}", ts[0], ts[99]);
             // The rest of the step (the emitted particles integrate; nothing acts on them).
-            for s in [
-                MoteSystems::ClearForces,
-                MoteSystems::AccumulateForces,
-                MoteSystems::Advect,
-                MoteSystems::Integrate,
-                MoteSystems::Collide,
-                MoteSystems::Lifecycle,
-            ] {
+            for &s in &MoteSystems::ALL[1..] {
                 sim.run_stage(s);
             }
             mote::simulation::advance_clock(sim.world_mut());

@@ -344,13 +344,18 @@ pub fn render_png(panels: &[Panel], dt: f64) -> Result<Vec<u8>, LabError> {
         draw_legend(&legend, &names)?;
         root.present().map_err(plot_err)?;
     }
+    encode_png(&rgb, WIDTH, HEIGHT)
+}
+
+/// An 8-bit RGB image of `width x height` as PNG bytes.
+pub(crate) fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, LabError> {
     let mut png_bytes = Vec::new();
     {
-        let mut encoder = png::Encoder::new(&mut png_bytes, WIDTH, HEIGHT);
+        let mut encoder = png::Encoder::new(&mut png_bytes, width, height);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
         let mut writer = encoder.write_header()?;
-        writer.write_image_data(&rgb)?;
+        writer.write_image_data(rgb)?;
         writer.finish()?;
     }
     Ok(png_bytes)

@@ -253,16 +253,7 @@ pub fn render_stats_png(s: &StatsSeries) -> Result<Vec<u8>, LabError> {
         )?;
         root.present().map_err(plot_err)?;
     }
-    let mut png_bytes = Vec::new();
-    {
-        let mut encoder = png::Encoder::new(&mut png_bytes, w, h);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header()?;
-        writer.write_image_data(&rgb)?;
-        writer.finish()?;
-    }
-    Ok(png_bytes)
+    crate::plot::encode_png(&rgb, w, h)
 }
 
 /// Records `settings` for `seconds` and writes the statistics plot to `path` (PNG).

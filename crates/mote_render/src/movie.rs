@@ -93,7 +93,13 @@ pub fn frame_count(seconds: f64, fps: f64) -> Result<u64, RenderError> {
     Ok((n as u64).max(1))
 }
 
-fn simulation(settings: &EffectSettings, fps: f64) -> Result<(Simulation, EffectId), RenderError> {
+/// A simulation of `settings` stepping at its `dt`, with `max_steps_per_frame` raised to
+/// `ceil(1 / (fps dt)) + 1` so that frames at `fps` (or a little slower) drop no time; the
+/// effect spawned in it.
+pub fn new_simulation(
+    settings: &EffectSettings,
+    fps: f64,
+) -> Result<(Simulation, EffectId), RenderError> {
     let per_frame = (1.0 / (fps * settings.dt)).ceil() + 1.0;
     let mut sim = Simulation::new(StepConfig {
         dt: settings.dt,
@@ -109,7 +115,7 @@ pub fn pilot_bounds(
     fps: f64,
     frames: u64,
 ) -> Result<(Vec3, Vec3), RenderError> {
-    let (mut sim, _) = simulation(settings, fps)?;
+    let (mut sim, _) = new_simulation(settings, fps)?;
     let mut ex = Extraction::default();
     let mut axes: [Vec<f32>; 3] = Default::default();
     let mut radius = 0.0f32;
@@ -169,7 +175,7 @@ impl Movie {
         let fps = options.fps;
         let seconds = options.seconds.unwrap_or(settings.duration);
         let frames = frame_count(seconds, fps)?;
-        let (sim, effect) = simulation(&settings, fps)?;
+        let (sim, effect) = new_simulation(&settings, fps)?;
         let camera = match &settings.view {
             Some(view) => Camera::from_view(view, options.width, options.height)?,
             None => {

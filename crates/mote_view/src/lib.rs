@@ -37,7 +37,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use mote_engine::extract::Extraction;
-use mote_engine::{EffectId, EffectSettings, MoteSystems, Simulation, StepConfig};
+use mote_engine::{EffectId, EffectSettings, MoteSystems, Simulation};
 use mote_preset::{PresetError, PresetWatcher};
 use mote_render::camera::Camera;
 use mote_render::movie::pilot_bounds;
@@ -57,15 +57,7 @@ pub const FPS: f64 = 60.0;
 pub const MAX_FRAME_DT: f64 = 0.25;
 
 /// The stages in their order, as `,` walks them.
-pub const STAGES: [MoteSystems; 7] = [
-    MoteSystems::Emit,
-    MoteSystems::ClearForces,
-    MoteSystems::AccumulateForces,
-    MoteSystems::Advect,
-    MoteSystems::Integrate,
-    MoteSystems::Collide,
-    MoteSystems::Lifecycle,
-];
+pub const STAGES: [MoteSystems; 7] = MoteSystems::ALL;
 
 /// What can go wrong in the viewer.
 #[derive(Debug, thiserror::Error)]
@@ -192,18 +184,9 @@ fn engine(e: impl std::fmt::Display) -> ViewError {
     ViewError::Engine(e.to_string())
 }
 
-/// A simulation of `settings` stepping at its `dt`, fed frames at [`FPS`] or slower.
+/// A simulation of `settings` fed frames at [`FPS`] (as [`mote_render::Movie`] builds it).
 fn simulation(settings: &EffectSettings) -> Result<(Simulation, EffectId), ViewError> {
-    // As `mote_render::Movie` at 60 fps: enough steps per frame for a 60 Hz frame, and for
-    // frames up to MAX_FRAME_DT when the display is slower.
-    let per_frame = (1.0 / (FPS * settings.dt)).ceil() + 1.0;
-    let mut sim = Simulation::new(StepConfig {
-        dt: settings.dt,
-        max_steps_per_frame: per_frame.clamp(1.0, f64::from(u32::MAX)) as u32,
-    })
-    .map_err(engine)?;
-    let (_, id) = sim.spawn_effect(settings.clone()).map_err(engine)?;
-    Ok((sim, id))
+    Ok(mote_render::movie::new_simulation(settings, FPS)?)
 }
 
 impl Viewer {

@@ -563,6 +563,28 @@ pub fn sync_emitters(
     }
 }
 
+/// The spawn batches of one emit stage: particles without and with the integrate stage's
+/// solve state (spawned with it, so that no archetype move follows at admission).
+type SolvingBundle = (
+    ParticleBundle,
+    crate::components::SolveScratch,
+    crate::components::LastStep,
+);
+
+/// Files a new particle into the batch its effect's method asks for.
+fn file_particle(
+    particle: ParticleBundle,
+    solve_state: bool,
+    batch: &mut Vec<ParticleBundle>,
+    solving: &mut Vec<SolvingBundle>,
+) {
+    if solve_state {
+        solving.push((particle, Default::default(), Default::default()));
+    } else {
+        batch.push(particle);
+    }
+}
+
 /// Emits this step's particles: for each emitter in (effect, index) order, bursts due in
 /// `[t, t + dt)` then the whole part of the rate accumulator; then the game's requests
 /// ([`EmitRequests`]) in request order; all capped by the effects' capacities and the budget.
@@ -650,15 +672,7 @@ pub fn emit_particles(
             let mut particle = ParticleBundle::new(ids.allocate(), emitter.effect, x, v, m, life)
                 .with_cross_section(s);
             particle.age = crate::components::Age(age);
-            if solve_state {
-                solving.push((
-                    particle,
-                    crate::components::SolveScratch::default(),
-                    crate::components::LastStep::default(),
-                ));
-            } else {
-                batch.push(particle);
-            }
+            file_particle(particle, solve_state, &mut batch, &mut solving);
         }
         state.emitted += n;
         pending[emitter.effect.index()] += n;
@@ -705,15 +719,7 @@ pub fn emit_particles(
                 let particle =
                     ParticleBundle::new(ids.allocate(), effect, x, v + request.velocity, m, life)
                         .with_cross_section(s);
-                if solve_state {
-                    solving.push((
-                        particle,
-                        crate::components::SolveScratch::default(),
-                        crate::components::LastStep::default(),
-                    ));
-                } else {
-                    batch.push(particle);
-                }
+                file_particle(particle, solve_state, &mut batch, &mut solving);
             }
             pending[effect.index()] += n;
         }
