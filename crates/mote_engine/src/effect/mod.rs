@@ -880,10 +880,17 @@ impl EffectRegistry {
         self.slots.iter().map(|(id, _)| id)
     }
 
-    /// Final counters of effects whose entity was despawned.
+    /// Final counters of effects whose entity was despawned (since the last
+    /// [`drain_retired`](Self::drain_retired)).
     #[must_use]
     pub fn retired(&self) -> &[(EffectId, EffectStats)] {
         &self.retired
+    }
+
+    /// Takes the final counters of the effects despawned since the last call: a game that
+    /// spawns an effect per event keeps this list short by draining it.
+    pub fn drain_retired(&mut self) -> Vec<(EffectId, EffectStats)> {
+        std::mem::take(&mut self.retired)
     }
 
     /// Whether a live effect has finished: nothing left to emit and no particle alive

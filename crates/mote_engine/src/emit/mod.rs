@@ -234,7 +234,16 @@ impl EmitterSettings {
         v.each("bursts", &self.bursts, |v, b| {
             v.non_negative("time", b.time);
             if b.repeat != 1 {
-                v.positive("interval", b.interval);
+                if !(b.interval.is_finite() && b.interval >= timeline::MIN_PERIOD) {
+                    v.fail(
+                        "interval",
+                        format!(
+                            "a repeating burst's interval must be at least {} s (got {:e})",
+                            timeline::MIN_PERIOD,
+                            b.interval
+                        ),
+                    );
+                }
             } else {
                 v.non_negative("interval", b.interval);
             }
@@ -255,9 +264,27 @@ impl EmitterSettings {
             }
             last = t;
         });
+        if self.rate_keys.len() > timeline::MAX_RATE_KEYS {
+            v.fail(
+                "rate_keys",
+                format!(
+                    "at most {} rate keys (got {})",
+                    timeline::MAX_RATE_KEYS,
+                    self.rate_keys.len()
+                ),
+            );
+        }
         v.non_negative("delay", self.delay);
-        if let Some(d) = self.duration {
-            v.positive("duration", d);
+        if let Some(d) = self.duration
+            && !(d.is_finite() && d >= timeline::MIN_PERIOD)
+        {
+            v.fail(
+                "duration",
+                format!(
+                    "duration must be at least {} s (got {d:e})",
+                    timeline::MIN_PERIOD
+                ),
+            );
         }
         if self.looping && self.duration.is_none() {
             v.fail(
@@ -404,6 +431,13 @@ impl EmitterState {
         }
     }
 
+    /// Forgets the emitter's path: after a jump (a respawned character, a reload that moved
+    /// it) the next emission starts where the emitter is, with no trail along the jump and no
+    /// velocity inherited from it.
+    pub fn teleported(&mut self) {
+        self.last_position = None;
+    }
+
     /// Whether the emitter has nothing left to emit: it is stopped, or it has no rate and
     /// every burst of `settings` has fired.
     #[must_use]
@@ -513,9 +547,9 @@ pub fn follow_entities(mut emitters: Query<&mut Emitter>, positions: Query<&crat
 pub fn sync_emitters(
     mut commands: Commands,
     mut table: ResMut<PerEffect<EmitParams>>,
-    mut emitters: Query<(Entity, &mut Emitter)>,
+    mut emitters: Query<(Entity, &mut Emitter, Option<&mut EmitterState>)>,
 ) {
-    for (entity, emitter) in &emitters {
+    for (entity, emitter, _) in &emitters {
         if !table.contains(emitter.effect) {
             commands.entity(entity).despawn();
         }
@@ -527,13 +561,14 @@ pub fn sync_emitters(
         params.fresh = false;
         let (wanted, before) = (&params.emitters, &params.synced);
         let mut present = vec![false; wanted.len()];
-        for (entity, mut emitter) in &mut emitters {
+        for (entity, mut emitter, state) in &mut emitters {
             if emitter.effect != id {
                 continue;
             }
             match wanted.get(emitter.index as usize) {
                 Some(settings) => {
                     present[emitter.index as usize] = true;
+                    let was = emitter.settings.position;
                     match before.get(emitter.index as usize) {
                         Some(before) => emitter.settings.reload(before, settings),
                         None => {
@@ -541,6 +576,12 @@ pub fn sync_emitters(
                                 emitter.settings = settings.clone();
                             }
                         }
+                    }
+                    // A reload that moves the emitter is a jump, not a path.
+                    if emitter.settings.position != was
+                        && let Some(mut state) = state
+                    {
+                        state.teleported();
                     }
                 }
                 None => commands.entity(entity).despawn(),
@@ -617,6 +658,8 @@ pub fn emit_particles(
             continue;
         };
         if !state.playing {
+            // A stopped emitter has no path: moved while stopped, it starts afresh where it is.
+            state.last_position = None;
             continue;
         }
         let start = state.elapsed;

@@ -19,84 +19,115 @@
 //!   and last values outside the keys); otherwise it is the constant `rate`. For a constant
 //!   rate without delay or duration the integral is `rate dt`, as it always was.
 
+// The negated comparisons below are deliberate: `!(x > 0.0)` is also true for a NaN, which
+// settings a game writes unvalidated may hold.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use super::{Burst, EmitterSettings};
 use crate::clock::TIME_SLACK;
+
+/// Shortest `interval` and `duration` validation accepts (s): a burst or a cycle at most every
+/// microsecond. The timeline below stays bounded for any value (settings a game writes
+/// through [`Emitter`](super::Emitter) are not validated): its cost per step does not depend
+/// on how many repetitions or cycles a step holds.
+pub const MIN_PERIOD: f64 = 1e-6;
+
+/// Most rate keys validation accepts per emitter.
+pub const MAX_RATE_KEYS: usize = 10_000;
 
 /// Bursts of `b` that fire in the local-time interval `[a, end)` (shifted by the slack).
 fn burst_count(b: &Burst, a: f64, end: f64) -> u64 {
     let (lo, hi) = (a - TIME_SLACK, end - TIME_SLACK);
-    let fires = |k: u64| {
-        let t = b.time + k as f64 * b.interval;
-        t >= lo && t < hi
-    };
-    if b.repeat == 1 || b.interval <= 0.0 {
-        return if fires(0) { u64::from(b.count) } else { 0 };
+    let t = |k: u64| b.time + k as f64 * b.interval;
+    if b.repeat == 1 || !(b.interval > 0.0) || !b.interval.is_finite() {
+        let t0 = b.time;
+        return if t0 >= lo && t0 < hi {
+            u64::from(b.count)
+        } else {
+            0
+        };
     }
+    // Repetitions k = 0 ..= last (u64::MAX: for ever), kept below 2^52 so that k is exact.
+    const K_MAX: u64 = 1 << 52;
     let last = if b.repeat == 0 {
-        u64::MAX
+        K_MAX
     } else {
         u64::from(b.repeat) - 1
     };
-    // The first k with t_k >= lo, then every k with t_k < hi; the estimates are corrected by
-    // testing the same expression `fires` uses, so the boundaries are exact.
-    let estimate = |x: f64| ((x - b.time) / b.interval).max(0.0).ceil().min(1e18) as u64;
-    let mut k0 = estimate(lo).min(last.saturating_add(1));
-    while k0 > 0 && b.time + (k0 - 1) as f64 * b.interval >= lo {
-        k0 -= 1;
-    }
-    while k0 <= last && b.time + k0 as f64 * b.interval < lo {
-        k0 += 1;
-    }
-    let mut k1 = estimate(hi).max(k0);
-    while k1 > k0 && b.time + (k1 - 1) as f64 * b.interval >= hi {
-        k1 -= 1;
-    }
-    while k1 <= last && b.time + k1 as f64 * b.interval < hi {
-        k1 += 1;
-    }
-    let k1 = k1.min(last.saturating_add(1));
-    (k1.saturating_sub(k0)).saturating_mul(u64::from(b.count))
+    // The first k with t_k >= x: an estimate, then a few steps of the exact test either way
+    // (the estimate is off by at most one or two from round-off).
+    let first_at_or_after = |x: f64| -> u64 {
+        let e = ((x - b.time) / b.interval).ceil();
+        let mut k = if e.is_nan() || e <= 0.0 {
+            0
+        } else {
+            (e.min(K_MAX as f64) as u64).min(last + 1)
+        };
+        for _ in 0..4 {
+            if k > 0 && t(k - 1) >= x {
+                k -= 1;
+            } else {
+                break;
+            }
+        }
+        for _ in 0..4 {
+            if k <= last && t(k) < x {
+                k += 1;
+            } else {
+                break;
+            }
+        }
+        k
+    };
+    let k0 = first_at_or_after(lo);
+    let k1 = first_at_or_after(hi).max(k0);
+    (k1 - k0).saturating_mul(u64::from(b.count))
 }
 
-/// `integral_p^q r(u) du` for the emitter's rate (keys or constant), `p <= q`.
+/// The rate at local time `u` (held outside the keys), from key `i` on (`keys[i].0 <= u`).
+fn rate_at(keys: &[(f64, f64)], u: f64) -> f64 {
+    let i = keys.partition_point(|k| k.0 <= u);
+    if i == 0 {
+        return keys[0].1;
+    }
+    if i == keys.len() {
+        return keys[keys.len() - 1].1;
+    }
+    let ((t0, r0), (t1, r1)) = (keys[i - 1], keys[i]);
+    r0 + (u - t0) / (t1 - t0) * (r1 - r0)
+}
+
+/// `integral_p^q r(u) du` for the emitter's rate (keys or constant), `p <= q`: trapezoids
+/// between the keys inside `[p, q]` (exact for a piecewise linear rate), in one pass.
 fn rate_integral(s: &EmitterSettings, p: f64, q: f64) -> f64 {
-    if q <= p {
+    if !(q > p) {
         return 0.0;
     }
     let keys = &s.rate_keys;
     if keys.is_empty() {
         return s.rate * (q - p);
     }
-    // The rate at local time u (held outside the keys).
-    let at = |u: f64| -> f64 {
-        if u <= keys[0].0 {
-            return keys[0].1;
-        }
-        for w in keys.windows(2) {
-            let ((t0, r0), (t1, r1)) = (w[0], w[1]);
-            if u < t1 {
-                return r0 + (u - t0) / (t1 - t0) * (r1 - r0);
-            }
-        }
-        keys[keys.len() - 1].1
-    };
-    // Trapezoids between the breakpoints inside [p, q]: exact for a piecewise linear rate.
-    let mut points = vec![p];
-    points.extend(keys.iter().map(|k| k.0).filter(|&t| t > p && t < q));
-    points.push(q);
-    points
-        .windows(2)
-        .map(|w| 0.5 * (at(w[0]) + at(w[1])) * (w[1] - w[0]))
-        .sum()
+    let start = keys.partition_point(|k| k.0 <= p);
+    let mut sum = 0.0;
+    let (mut u, mut r) = (p, rate_at(keys, p));
+    for &(t, rk) in keys[start..].iter().take_while(|k| k.0 < q) {
+        sum += 0.5 * (r + rk) * (t - u);
+        (u, r) = (t, rk);
+    }
+    sum + 0.5 * (r + rate_at(keys, q)) * (q - u)
 }
 
 /// The repetitions of `b` that fall before the end `d` of a timeline of duration `d`, or
 /// `None` when none does.
 fn within(b: &Burst, d: f64) -> Option<Burst> {
     let mut b = *b;
-    if b.repeat != 1 && b.interval > 0.0 {
+    if b.repeat != 1 && b.interval > 0.0 && b.interval.is_finite() {
         let before = ((d - TIME_SLACK - b.time) / b.interval).ceil().max(0.0);
-        let n = before.min(f64::from(u32::MAX)) as u32;
+        let n = if before.is_nan() {
+            0
+        } else {
+            before.min(f64::from(u32::MAX)) as u32
+        };
         b.repeat = if b.repeat == 0 { n } else { b.repeat.min(n) };
         (b.repeat > 0).then_some(b)
     } else {
@@ -123,28 +154,49 @@ pub fn due(s: &EmitterSettings, start: f64, dt: f64) -> (u64, f64) {
                 rate_integral(s, a.max(0.0), b)
             };
         }
-        Some(d) if !s.looping => {
+        Some(d) if !s.looping || !(d > 0.0) || !d.is_finite() => {
+            let d = if d.is_nan() { 0.0 } else { d };
             for burst in s.bursts.iter().filter_map(|x| within(x, d)) {
                 bursts = bursts.saturating_add(burst_count(&burst, a, b));
             }
             integral = rate_integral(s, a.max(0.0), b.min(d));
         }
         Some(d) => {
-            // Each cycle the step overlaps, in that cycle's local time; times below 0 belong
-            // to the cycle before (whose bursts end before d).
-            let mut sum = 0.0;
-            let first = (a.max(0.0) / d).floor();
-            let mut c = first;
-            while c * d < b && c - first < 1e6 {
+            // Cycle c covers local time [c d, (c + 1) d). The cycles the step overlaps: the
+            // first and last partly (each in its own local time; times below 0 belong to the
+            // cycle before, whose bursts end before d), those between whole, counted at once.
+            let cycles = |x: f64| (x / d).floor();
+            let (first, last) = (cycles(a.max(0.0)), cycles(b));
+            let part = |c: f64| -> (u64, f64) {
                 let (la, lb) = (a - c * d, b - c * d);
+                let mut n = 0u64;
                 for burst in s.bursts.iter().filter_map(|x| within(x, d)) {
-                    let n = burst_count(&burst, la.max(0.0), lb.min(d));
-                    bursts = bursts.saturating_add(n);
+                    n = n.saturating_add(burst_count(&burst, la.max(0.0), lb.min(d)));
                 }
-                sum += rate_integral(s, la.max(0.0), lb.min(d));
-                c += 1.0;
+                (n, rate_integral(s, la.max(0.0), lb.min(d)))
+            };
+            if !(last >= first) || !first.is_finite() || !last.is_finite() {
+                integral = 0.0;
+            } else if last - first < 2.0 {
+                let (n0, i0) = part(first);
+                let (n1, i1) = if last > first { part(last) } else { (0, 0.0) };
+                bursts = n0.saturating_add(n1);
+                integral = i0 + i1;
+            } else {
+                // Whole cycles in between: every burst repetition and the whole integral.
+                let whole = last - first - 1.0;
+                let per_cycle: u64 = s
+                    .bursts
+                    .iter()
+                    .filter_map(|x| within(x, d))
+                    .map(|x| u64::from(x.count).saturating_mul(u64::from(x.repeat)))
+                    .fold(0, u64::saturating_add);
+                let (n0, i0) = part(first);
+                let (n1, i1) = part(last);
+                let many = (whole.min(u64::MAX as f64) as u64).saturating_mul(per_cycle);
+                bursts = n0.saturating_add(n1).saturating_add(many);
+                integral = i0 + i1 + whole * rate_integral(s, 0.0, d);
             }
-            integral = sum;
         }
     }
     (bursts, integral)
@@ -161,20 +213,23 @@ pub fn exhausted(s: &EmitterSettings, elapsed: f64) -> bool {
     {
         return true;
     }
-    if s.looping && s.duration.is_some() {
-        return s.rate == 0.0 && s.rate_keys.iter().all(|k| k.1 == 0.0) && s.bursts.is_empty();
-    }
-    let rate = if s.rate_keys.is_empty() {
-        s.rate > 0.0
+    let no_rate = if s.rate_keys.is_empty() {
+        !(s.rate > 0.0)
     } else {
-        // The last key's rate holds for ever.
-        s.rate_keys.last().is_some_and(|k| k.1 > 0.0) || u < s.rate_keys.last().map_or(0.0, |k| k.0)
+        s.rate_keys.iter().all(|k| !(k.1 > 0.0))
     };
+    if s.looping && s.duration.is_some() {
+        return no_rate && s.bursts.iter().all(|b| b.count == 0);
+    }
+    // With keys, the last key's rate holds for ever after it.
+    let rate = !no_rate
+        && (s.rate_keys.is_empty() || s.rate_keys.last().is_some_and(|k| k.1 > 0.0 || u < k.0));
     !rate
         && s.bursts.iter().all(|b| {
-            b.repeat != 0 && {
-                let last = b.time + f64::from(b.repeat.saturating_sub(1)) * b.interval;
-                last < u - TIME_SLACK
-            }
+            b.count == 0
+                || (b.repeat != 0 && {
+                    let last = b.time + f64::from(b.repeat.saturating_sub(1)) * b.interval;
+                    last < u - TIME_SLACK
+                })
         })
 }
