@@ -241,7 +241,10 @@ impl CollisionEvent {
 }
 
 /// The normal speed change (m/s) at or below which [`CollisionEvent::is_impact`] calls a contact
-/// resting: 0.5 m/s, three times `|g| dt` at 60 Hz.
+/// resting: 0.5 m/s, three times `|g| dt` at 60 Hz. It assumes Earth gravity and steps of about
+/// 1/60 s or shorter: at 1/20 s a resting contact with restitution 0.5 changes the normal speed
+/// by about 0.74 m/s and counts as an impact; compare [`CollisionEvent::normal_dv`] with your
+/// own threshold (about `3 |g| dt`) there.
 pub const RESTING_SPEED: f32 = 0.5;
 
 /// Most events kept for the game between two [`CollisionEvents::drain`]s (about 56 MB); beyond
