@@ -13,6 +13,7 @@ use std::collections::BTreeSet;
 
 use mote_engine::appearance::{Blend, ColorMode, Gradient, RenderSettings, Rgba, SizeKeys};
 use mote_engine::appearance::{Variation, ViewSettings};
+use mote_engine::emit::VelocityMode;
 use mote_engine::fields::curl::{CurlNoiseSettings, Ramp, RampShape};
 use mote_engine::fields::fourier::FourierSettings;
 use mote_engine::fields::{
@@ -84,6 +85,19 @@ fn shapes() -> Vec<Shape> {
         Sphere => Shape::Sphere { radius: 0.2 },
         Box => Shape::Box { half_extents: v3(1.0, 0.1, 1.0) },
         Cone => Shape::Cone { half_angle: 0.2, height: 0.1 },
+        SphereSurface => Shape::SphereSurface { radius: 0.3 },
+        BoxSurface => Shape::BoxSurface { half_extents: v3(0.5, 0.2, 0.5) },
+        Disc => Shape::Disc { radius: 0.4 },
+        Ring => Shape::Ring { radius: 0.4 },
+        Segment => Shape::Segment { start: v3(-1.0, 0.0, 0.0), end: v3(1.0, 0.0, 0.0) },
+    })
+}
+
+fn velocity_modes() -> Vec<VelocityMode> {
+    variants!(VelocityMode {
+        Directed => VelocityMode::Directed,
+        Normal => VelocityMode::Normal,
+        Radial => VelocityMode::Radial,
     })
 }
 
@@ -500,6 +514,7 @@ fn emitter(shape: Shape) -> EmitterSettings {
         lifetime: Span(1.0, 2.0),
         cross_section: Span(0.5, 1.5),
         inherit_velocity: 0.5,
+        velocity: VelocityMode::Directed,
     }
 }
 
@@ -522,7 +537,14 @@ fn built_settings() -> Vec<EffectSettings> {
         substeps: Substeps::Fixed(1),
         compensated: true,
         capacity: 1000,
-        emitters: shapes().into_iter().map(emitter).collect(),
+        emitters: shapes()
+            .into_iter()
+            .zip(velocity_modes().into_iter().cycle())
+            .map(|(shape, mode)| EmitterSettings {
+                velocity: mode,
+                ..emitter(shape)
+            })
+            .collect(),
         forces: Vec::new(),
         fields: fields(),
         colliders: colliders(),

@@ -22,7 +22,7 @@ mod shape;
 pub mod timeline;
 
 pub use request::{EmitRequest, EmitRequests, MAX_REQUEST_COUNT};
-pub use shape::{Shape, cone_direction, unit_sphere};
+pub use shape::{Shape, ShapeSample, VelocityMode, cone_direction, unit_sphere};
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
@@ -174,6 +174,10 @@ pub struct EmitterSettings {
     /// Ignored by [`Shape::Cone`], whose opening sets the directions.
     #[serde(default)]
     pub spread: f32,
+    /// Which way particles leave: along `direction`, the shape's normal, or radially
+    /// ([`VelocityMode`]), within `spread`. Default `Directed`.
+    #[serde(default)]
+    pub velocity: VelocityMode,
     /// Initial speed range (m/s), >= 0.
     pub speed: Span,
     /// Mass range (kg), > 0.
@@ -211,6 +215,7 @@ impl Default for EmitterSettings {
             shape: Shape::Point,
             direction: Vec3::Y,
             spread: 0.0,
+            velocity: VelocityMode::Directed,
             speed: Span::constant(1.0),
             mass: Span::constant(1.0),
             lifetime: Span::constant(1.0),
@@ -330,6 +335,7 @@ impl EmitterSettings {
             shape,
             direction,
             spread,
+            velocity,
             speed,
             mass,
             lifetime,
@@ -355,10 +361,17 @@ impl EmitterSettings {
     /// order of random draws (a constant range draws nothing).
     pub fn sample_particle(&self, rng: &mut Pcg32) -> (Vec3, Vec3, f32, f32, f32) {
         let axis = self.direction.normalize_or(Vec3::Y);
-        let (offset, shape_dir) = self.shape.sample(axis, rng);
-        let dir = match shape_dir {
-            Some(d) => d,
-            None => cone_direction(axis, self.spread, rng),
+        let sample = self.shape.sample_full(axis, rng);
+        let offset = sample.offset;
+        let dir = match (self.velocity, sample.direction) {
+            (VelocityMode::Directed, Some(d)) => d,
+            (VelocityMode::Directed, None) => cone_direction(axis, self.spread, rng),
+            (VelocityMode::Normal, _) => {
+                cone_direction(sample.normal.unwrap_or(axis), self.spread, rng)
+            }
+            (VelocityMode::Radial, _) => {
+                cone_direction(offset.try_normalize().unwrap_or(axis), self.spread, rng)
+            }
         };
         let speed = self.speed.sample(rng);
         let mass = self.mass.sample(rng);

@@ -1,5 +1,7 @@
-//! Emission shapes: where a particle starts (relative to the emitter) and the direction it
-//! leaves in. Every sampler is uniform over its volume.
+//! Emission shapes: where a particle starts (relative to the emitter), the direction it leaves
+//! in when the shape sets one (the cone), and the shape's outward normal there (for
+//! [`VelocityMode::Normal`]). Every sampler is uniform over its volume, surface or curve. Flat
+//! shapes (disc, ring) lie in the plane through the emitter perpendicular to its `direction`.
 
 use glam::Vec3;
 use rand::{Rng, RngExt};
@@ -34,6 +36,62 @@ pub enum Shape {
         /// Height `H` along the axis (m), > 0.
         height: f32,
     },
+    /// Uniform on the sphere of `radius` (m) about the emitter; normal: outward.
+    SphereSurface {
+        /// Radius (m), > 0.
+        radius: f32,
+    },
+    /// Uniform on the surface of an axis-aligned box (faces picked in proportion to their
+    /// area, then a uniform point on the face); normal: the face's, outward.
+    BoxSurface {
+        /// Half extents along x, y, z (m), each >= 0, not all 0.
+        half_extents: Vec3,
+    },
+    /// Uniform in a disc of `radius` (m) perpendicular to the emitter's direction:
+    /// `r = R sqrt(u)`; normal: the direction.
+    Disc {
+        /// Radius (m), > 0.
+        radius: f32,
+    },
+    /// Uniform on a circle of `radius` (m) perpendicular to the emitter's direction; normal:
+    /// outward from the centre, in the circle's plane.
+    Ring {
+        /// Radius (m), > 0.
+        radius: f32,
+    },
+    /// Uniform on the segment from `start` to `end`, offsets from the emitter (m); no normal
+    /// (the direction is used).
+    Segment {
+        /// One end, relative to the emitter (m).
+        start: Vec3,
+        /// The other end, relative to the emitter (m).
+        end: Vec3,
+    },
+}
+
+/// Which way a particle leaves, before its speed is drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum VelocityMode {
+    /// Within `spread` of the emitter's `direction` (the cone's own ray for [`Shape::Cone`]).
+    #[default]
+    Directed,
+    /// Within `spread` of the shape's outward normal at the spawn point (the direction where
+    /// the shape has none: a point, a segment).
+    Normal,
+    /// Within `spread` of the ray from the emitter's position through the spawn point (the
+    /// direction at the position itself).
+    Radial,
+}
+
+/// What one draw of a shape gives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShapeSample {
+    /// Offset from the emitter position (m).
+    pub offset: Vec3,
+    /// The direction of travel the shape sets (the cone's ray), if any.
+    pub direction: Option<Vec3>,
+    /// The shape's outward unit normal at the point, if it has one.
+    pub normal: Option<Vec3>,
 }
 
 impl Shape {
@@ -58,6 +116,23 @@ impl Shape {
                 }
                 v.size("height", height.into());
             }
+            Shape::SphereSurface { radius } | Shape::Disc { radius } | Shape::Ring { radius } => {
+                v.size("radius", radius.into());
+            }
+            Shape::BoxSurface { half_extents } => {
+                if v.point("half_extents", half_extents)
+                    && (half_extents.min_element() < 0.0 || half_extents.max_element() <= 0.0)
+                {
+                    v.fail(
+                        "half_extents",
+                        "half_extents must be >= 0 on every axis and > 0 on one",
+                    );
+                }
+            }
+            Shape::Segment { start, end } => {
+                v.point("start", start);
+                v.point("end", end);
+            }
         }
     }
 
@@ -69,17 +144,95 @@ impl Shape {
             Shape::Sphere { radius } => radius,
             Shape::Box { half_extents } => half_extents.length(),
             Shape::Cone { half_angle, height } => height / half_angle.cos(),
+            Shape::SphereSurface { radius } | Shape::Disc { radius } | Shape::Ring { radius } => {
+                radius
+            }
+            Shape::BoxSurface { half_extents } => half_extents.length(),
+            Shape::Segment { start, end } => start.length().max(end.length()),
         }
     }
 
     /// Samples an offset from the emitter position and, for shapes that set it, the direction
     /// of travel (`None`: use the emitter's direction and spread).
     pub fn sample(&self, axis: Vec3, rng: &mut impl Rng) -> (Vec3, Option<Vec3>) {
+        let s = self.sample_full(axis, rng);
+        (s.offset, s.direction)
+    }
+
+    /// Samples a point, with the direction the shape sets and its normal there; `axis`: the
+    /// emitter's unit direction. Point, sphere, box and cone draw exactly as [`Shape::sample`]
+    /// always did.
+    pub fn sample_full(&self, axis: Vec3, rng: &mut impl Rng) -> ShapeSample {
+        let plain = |offset: Vec3, direction: Option<Vec3>| ShapeSample {
+            offset,
+            direction,
+            normal: None,
+        };
         match *self {
-            Shape::Point => (Vec3::ZERO, None),
+            Shape::SphereSurface { radius } => {
+                let n = unit_sphere(rng);
+                ShapeSample {
+                    offset: radius * n,
+                    direction: None,
+                    normal: Some(n),
+                }
+            }
+            Shape::BoxSurface { half_extents: h } => {
+                // Face pairs by area: x faces 4 h.y h.z each, ...
+                let areas = [h.y * h.z, h.x * h.z, h.x * h.y];
+                let total: f32 = areas.iter().sum();
+                let mut pick = rng.random::<f32>() * total;
+                let mut axis_i = 2;
+                for (i, &a) in areas.iter().enumerate() {
+                    if pick < a {
+                        axis_i = i;
+                        break;
+                    }
+                    pick -= a;
+                }
+                let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                let mut u = Vec3::new(
+                    rng.random_range(-1.0..=1.0),
+                    rng.random_range(-1.0..=1.0),
+                    rng.random_range(-1.0..=1.0),
+                );
+                u[axis_i] = sign;
+                let mut n = Vec3::ZERO;
+                n[axis_i] = sign;
+                ShapeSample {
+                    offset: u * h,
+                    direction: None,
+                    normal: Some(n),
+                }
+            }
+            Shape::Disc { radius } => {
+                let r = radius * rng.random::<f32>().sqrt();
+                let phi = std::f32::consts::TAU * rng.random::<f32>();
+                let (e1, e2) = axis.any_orthonormal_pair();
+                ShapeSample {
+                    offset: r * (phi.cos() * e1 + phi.sin() * e2),
+                    direction: None,
+                    normal: Some(axis),
+                }
+            }
+            Shape::Ring { radius } => {
+                let phi = std::f32::consts::TAU * rng.random::<f32>();
+                let (e1, e2) = axis.any_orthonormal_pair();
+                let out = phi.cos() * e1 + phi.sin() * e2;
+                ShapeSample {
+                    offset: radius * out,
+                    direction: None,
+                    normal: Some(out),
+                }
+            }
+            Shape::Segment { start, end } => {
+                let t = rng.random::<f32>();
+                plain(start + t * (end - start), None)
+            }
+            Shape::Point => plain(Vec3::ZERO, None),
             Shape::Sphere { radius } => {
                 let r = radius * rng.random::<f32>().cbrt();
-                (r * unit_sphere(rng), None)
+                plain(r * unit_sphere(rng), None)
             }
             Shape::Box { half_extents } => {
                 let u = Vec3::new(
@@ -87,7 +240,7 @@ impl Shape {
                     rng.random_range(-1.0..=1.0),
                     rng.random_range(-1.0..=1.0),
                 );
-                (u * half_extents, None)
+                plain(u * half_extents, None)
             }
             Shape::Cone { half_angle, height } => {
                 let h = height * rng.random::<f32>().cbrt();
@@ -95,7 +248,7 @@ impl Shape {
                 let phi = std::f32::consts::TAU * rng.random::<f32>();
                 let (e1, e2) = axis.any_orthonormal_pair();
                 let offset = h * axis + r * (phi.cos() * e1 + phi.sin() * e2);
-                (offset, Some(offset.try_normalize().unwrap_or(axis)))
+                plain(offset, Some(offset.try_normalize().unwrap_or(axis)))
             }
         }
     }
