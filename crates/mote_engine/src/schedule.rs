@@ -156,6 +156,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
             forces::structures::spawn_structures,
             forces::structures::move_pins,
             collide::move_colliders,
+            collide::begin_volume_step,
             emit::sync_emitters,
             emit::follow_entities,
             emit::emit_particles,
@@ -205,6 +206,7 @@ pub fn add_mote_systems(schedule: &mut Schedule) {
         (
             collide::update_world_colliders,
             collide::collide_particles,
+            collide::apply_volumes,
             integrate::restore_step_start,
         )
             .chain()

@@ -256,6 +256,14 @@ impl Simulation {
             .push(effect, request)
     }
 
+    /// Every trigger-volume event of every step since the last call, oldest step first
+    /// ([`VolumeEvents::drain`](crate::collide::VolumeEvents::drain)).
+    pub fn drain_volume_events(&mut self) -> Vec<crate::collide::VolumeEvent> {
+        self.world
+            .resource_mut::<crate::collide::VolumeEvents>()
+            .drain()
+    }
+
     /// Every collision event of every step since the last call, oldest step first
     /// ([`CollisionEvents::drain`](crate::CollisionEvents::drain)): call it after
     /// [`advance`](Self::advance), however many steps the frame ran.
@@ -408,6 +416,8 @@ pub fn install_resources(world: &mut World) {
     world.init_resource::<crate::collide::WorldColliders>();
     world.init_resource::<crate::collide::CollisionEvents>();
     world.init_resource::<crate::emit::EmitRequests>();
+    world.init_resource::<crate::components::VolumeKills>();
+    world.init_resource::<crate::collide::VolumeEvents>();
     world.init_resource::<PassTallies>();
 }
 

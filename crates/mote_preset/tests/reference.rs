@@ -13,6 +13,7 @@ use std::collections::BTreeSet;
 
 use mote_engine::appearance::{Blend, ColorMode, Gradient, RenderSettings, Rgba, SizeKeys};
 use mote_engine::appearance::{Variation, ViewSettings};
+use mote_engine::collide::{VolumeAction, VolumeSettings, VolumeShape};
 use mote_engine::emit::VelocityMode;
 use mote_engine::fields::curl::{CurlNoiseSettings, Ramp, RampShape};
 use mote_engine::fields::fourier::FourierSettings;
@@ -91,6 +92,28 @@ fn shapes() -> Vec<Shape> {
         Ring => Shape::Ring { radius: 0.4 },
         Segment => Shape::Segment { start: v3(-1.0, 0.0, 0.0), end: v3(1.0, 0.0, 0.0) },
     })
+}
+
+fn volumes() -> Vec<VolumeSettings> {
+    let shapes = variants!(VolumeShape {
+        Sphere => VolumeShape::Sphere { center: v3(0.0, 1.0, 0.0), radius: 0.5 },
+        Box => VolumeShape::Box { min: v3(-1.0, 0.0, -1.0), max: v3(1.0, 1.0, 1.0) },
+        HalfSpace => VolumeShape::HalfSpace { normal: Vec3::Y, offset: -2.0 },
+    });
+    let actions = variants!(VolumeAction {
+        Kill => VolumeAction::Kill,
+        Trigger => VolumeAction::Trigger,
+    });
+    shapes
+        .into_iter()
+        .zip(actions.into_iter().cycle())
+        .enumerate()
+        .map(|(i, (shape, action))| VolumeSettings {
+            shape,
+            outside: i == 2,
+            action,
+        })
+        .collect()
 }
 
 fn velocity_modes() -> Vec<VelocityMode> {
@@ -571,6 +594,7 @@ fn built_settings() -> Vec<EffectSettings> {
             target: v3(0.0, 1.0, 0.0),
             fov_y: 45.0,
         }),
+        volumes: volumes(),
         // Fields added after these (serialized all the same, so still checked by name).
         ..EffectSettings::default()
     };

@@ -13,6 +13,7 @@
 //! | interference detection, numerical implementation 1 | `interference.rs` |
 //! | continuous detection: advance to impact, respond, continue | `continuous.rs` |
 //! | collider entities, moving colliders, collision events | `world.rs` |
+//! | kill and trigger volumes | [`volume`] |
 //!
 //! Detection is chosen per effect ([`CollisionSettings::detection`]):
 //! - [`Detection::Interference`] (default): after the candidate position, an inside test and
@@ -44,6 +45,7 @@ pub mod set;
 pub mod shapes;
 mod solids;
 pub mod toi;
+pub mod volume;
 mod world;
 
 pub use continuous::{push_out, resolve_continuous};
@@ -56,6 +58,10 @@ pub use set::{ColliderId, ColliderSet, CompiledCollider};
 pub use solids::{
     BoxSettings, CapsuleSettings, HeightfieldSettings, Heights, MAX_HEIGHTFIELD_CELLS,
     SphereSettings,
+};
+pub use volume::{
+    VolumeAction, VolumeEvent, VolumeEvents, VolumeSettings, VolumeShape, Volumes, apply_volumes,
+    begin_volume_step,
 };
 pub use world::{
     Collider, ColliderMotion, ColliderState, CollisionEvent, CollisionEvents, MAX_QUEUED_EVENTS,

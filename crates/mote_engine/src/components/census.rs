@@ -67,15 +67,22 @@ pub struct PopulationCounts {
     pub refused: u64,
     /// Particles not emitted because the simulation's budget was reached.
     pub refused_budget: u64,
+    /// Particles removed by a kill volume of their effect.
+    pub killed_by_volume: u64,
 }
 
 impl PopulationCounts {
     /// All particles despawned for any reason.
     #[must_use]
     pub fn despawned(&self) -> u64 {
-        self.expired + self.culled + self.invalid + self.removed_by_game
+        self.expired + self.culled + self.invalid + self.removed_by_game + self.killed_by_volume
     }
 }
+
+/// Particles a kill volume caught in this step: the lifecycle stage removes them, counted in
+/// [`PopulationCounts::killed_by_volume`].
+#[derive(Resource, Clone, Debug, Default)]
+pub struct VolumeKills(pub bevy_ecs::entity::EntityHashSet);
 
 /// Every live effect's [`Population`], by [`EffectId`]: an effect is live exactly while it has
 /// an entry here.
@@ -96,6 +103,8 @@ pub enum Removal {
     Culled,
     /// Its effect was gone.
     Orphan,
+    /// A kill volume of its effect caught it.
+    Volume,
 }
 
 /// The reason of the removal being applied now; `None` while no Mote removal runs.
@@ -218,6 +227,7 @@ pub(crate) fn particle_id_removed(mut world: DeferredWorld, ctx: HookContext) {
         Some(Removal::Expired) => stats.expired += 1,
         Some(Removal::Invalid) => stats.invalid += 1,
         Some(Removal::Culled) => stats.culled += 1,
+        Some(Removal::Volume) => stats.killed_by_volume += 1,
         // Counted in `OrphanCount` above.
         Some(Removal::Orphan) => {}
         None => {

@@ -10,7 +10,7 @@
 pub mod census;
 mod per_effect;
 
-pub use census::{Census, OrphanCount, Population, PopulationCounts};
+pub use census::{Census, OrphanCount, Population, PopulationCounts, VolumeKills};
 pub use per_effect::PerEffect;
 
 use bevy_ecs::prelude::*;

@@ -109,6 +109,9 @@ pub struct EffectSettings {
     /// Where a viewer's camera looks from. Default `None`: fit to the effect's bounds.
     #[serde(default)]
     pub view: Option<ViewSettings>,
+    /// Kill and trigger volumes ([`crate::collide::volume`]). Default none.
+    #[serde(default)]
+    pub volumes: Vec<crate::collide::VolumeSettings>,
     /// Despawn the effect when it has finished: nothing left to emit (every emitter without a
     /// rate and with every burst fired, or stopped) and no particle alive. Default false.
     #[serde(default)]
@@ -153,6 +156,7 @@ impl Default for EffectSettings {
             render: RenderSettings::default(),
             view: None,
             despawn_when_finished: false,
+            volumes: Vec::new(),
         }
     }
 }
@@ -195,6 +199,7 @@ impl EffectSettings {
         v.field("collision", |v| self.collision.validate(v));
         v.each("structures", &self.structures, |v, s| s.validate(v));
         v.field("render", |v| self.render.validate(v));
+        v.each("volumes", &self.volumes, |v, vol| vol.validate(v));
         if let Some(view) = &self.view {
             v.field("view", |v| view.validate(v));
         }
@@ -718,6 +723,8 @@ pub struct EffectStats {
     /// together at [`Budget::max_particles`], or [`Budget::max_spawn_per_step`] spawned in the
     /// step.
     pub refused_budget: u64,
+    /// Particles removed by a kill volume of the effect.
+    pub killed_by_volume: u64,
     /// The integrator's solves.
     pub solver: SolverStats,
     /// Whether the effect has finished: nothing left to emit and no particle alive
@@ -738,6 +745,7 @@ impl EffectStats {
             removed_by_game: counts.removed_by_game,
             refused: counts.refused,
             refused_budget: counts.refused_budget,
+            killed_by_volume: counts.killed_by_volume,
             solver,
             finished: false,
         }
@@ -746,7 +754,7 @@ impl EffectStats {
     /// All particles despawned for any reason: between steps `spawned - despawned() == alive`.
     #[must_use]
     pub fn despawned(&self) -> u64 {
-        self.expired + self.culled + self.invalid + self.removed_by_game
+        self.expired + self.culled + self.invalid + self.removed_by_game + self.killed_by_volume
     }
 
     /// The live counters of effect `id` in `world`, if it is live.
@@ -787,6 +795,8 @@ pub struct EffectParams {
     pub collide: CollideParams,
     /// The appearance, for renderers ([`crate::extract`]).
     pub render: RenderSettings,
+    /// The kill and trigger volumes (the collide stage's).
+    pub volumes: crate::collide::Volumes,
 }
 
 impl EffectParams {
@@ -826,6 +836,7 @@ impl EffectParams {
             integrate,
             collide,
             render: settings.render.clone(),
+            volumes: crate::collide::Volumes(settings.volumes.clone()),
         }
     }
 
@@ -992,6 +1003,7 @@ pub fn init_tables(world: &mut World) {
     world.init_resource::<PerEffect<SolverStats>>();
     world.init_resource::<PerEffect<CollideParams>>();
     world.init_resource::<PerEffect<RenderSettings>>();
+    world.init_resource::<PerEffect<crate::collide::Volumes>>();
 }
 
 /// Compiles `settings` and hands each stage its part, for effect `id` of `entity`. Counters
@@ -1048,6 +1060,9 @@ fn install(
     world
         .resource_mut::<PerEffect<RenderSettings>>()
         .insert(id, params.render);
+    world
+        .resource_mut::<PerEffect<crate::collide::Volumes>>()
+        .insert(id, params.volumes);
     let finished = world
         .resource::<EffectRegistry>()
         .slots
@@ -1095,6 +1110,9 @@ fn retire(world: &mut World, id: EffectId) {
     world.resource_mut::<PerEffect<SolverStats>>().remove(id);
     world.resource_mut::<PerEffect<CollideParams>>().remove(id);
     world.resource_mut::<PerEffect<RenderSettings>>().remove(id);
+    world
+        .resource_mut::<PerEffect<crate::collide::Volumes>>()
+        .remove(id);
     let mut registry = world.resource_mut::<EffectRegistry>();
     registry.slots.remove(id);
     registry.retired.push((id, stats));

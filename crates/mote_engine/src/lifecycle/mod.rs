@@ -42,6 +42,7 @@ enum Fate {
     Orphan,
     Invalid,
     Expired,
+    Volume,
 }
 
 /// Per-thread findings of the lifecycle pass.
@@ -159,6 +160,7 @@ pub fn lifecycle(
     mut q: LifeQuery,
     ids: CullQuery,
     mut condemned: ResMut<Condemned>,
+    mut volume_kills: ResMut<crate::components::VolumeKills>,
     mut census: ResMut<Census>,
     clock: Res<SimClock>,
     par: Res<Parallelism>,
@@ -220,6 +222,20 @@ pub fn lifecycle(
             doomed.push((entity, effect, Fate::Invalid));
         }
     }
+    // Particles a kill volume caught go as such, unless already doomed.
+    if !volume_kills.0.is_empty() {
+        for d in &doomed {
+            volume_kills.0.remove(&d.0);
+        }
+        for entity in volume_kills.0.drain() {
+            if let Ok((_, _, &effect, _)) = ids.get(entity) {
+                if let Some(n) = alive.get_mut(effect.index()) {
+                    *n = n.saturating_sub(1);
+                }
+                doomed.push((entity, effect, Fate::Volume));
+            }
+        }
+    }
     // Removal order does not change any particle's state; sort so it is the same on every run.
     doomed.sort_unstable_by_key(|&(e, ..)| e);
 
@@ -237,6 +253,7 @@ pub fn lifecycle(
                 (Fate::Orphan, _) | (_, false) => Removal::Orphan,
                 (Fate::Invalid, true) => Removal::Invalid,
                 (Fate::Expired, true) => Removal::Expired,
+                (Fate::Volume, true) => Removal::Volume,
             };
             (entity, reason)
         })
