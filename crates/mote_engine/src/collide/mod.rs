@@ -65,7 +65,7 @@ pub use volume::{
 };
 pub use world::{
     Collider, ColliderMotion, ColliderState, CollisionEvent, CollisionEvents, MAX_QUEUED_EVENTS,
-    RESTING_SPEED, WorldColliders, anchor, checked_shape, move_colliders, translate,
+    RESTING_SPEED, StepEvents, WorldColliders, anchor, checked_shape, move_colliders, translate,
     update_world_colliders,
 };
 

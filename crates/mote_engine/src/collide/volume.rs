@@ -122,49 +122,8 @@ pub struct VolumeEvent {
 }
 
 /// Trigger events: the current step's and, for the game, every step's since the last
-/// [`drain`](Self::drain) (at most [`MAX_QUEUED_EVENTS`](super::MAX_QUEUED_EVENTS) kept).
-#[derive(Resource, Debug, Default)]
-pub struct VolumeEvents {
-    /// The current step's events, by particle entity then time.
-    pub events: Vec<VolumeEvent>,
-    queued: Vec<VolumeEvent>,
-    current_drained: bool,
-    dropped: u64,
-}
-
-impl VolumeEvents {
-    /// Every event since the last drain, oldest step first, each once.
-    pub fn drain(&mut self) -> Vec<VolumeEvent> {
-        let mut out = std::mem::take(&mut self.queued);
-        if !self.current_drained {
-            let room = super::MAX_QUEUED_EVENTS.saturating_sub(out.len());
-            let kept = self.events.len().min(room);
-            out.extend_from_slice(&self.events[..kept]);
-            self.dropped += (self.events.len() - kept) as u64;
-            self.current_drained = true;
-        }
-        out
-    }
-
-    /// Events not kept because the queue was full.
-    #[must_use]
-    pub fn dropped(&self) -> u64 {
-        self.dropped
-    }
-
-    fn begin_step(&mut self) {
-        if !self.current_drained {
-            let room = super::MAX_QUEUED_EVENTS.saturating_sub(self.queued.len());
-            let kept = self.events.len().min(room);
-            self.dropped += (self.events.len() - kept) as u64;
-            let events = std::mem::take(&mut self.events);
-            self.queued.extend_from_slice(&events[..kept]);
-            self.events = events;
-        }
-        self.events.clear();
-        self.current_drained = false;
-    }
-}
+/// [`drain`](super::StepEvents::drain) (as [`CollisionEvents`](super::CollisionEvents)).
+pub type VolumeEvents = super::StepEvents<VolumeEvent>;
 
 /// The compiled volumes of one effect (kept in [`PerEffect<Volumes>`]).
 #[derive(Clone, Debug, Default, PartialEq)]

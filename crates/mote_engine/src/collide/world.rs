@@ -251,30 +251,40 @@ pub const RESTING_SPEED: f32 = 0.5;
 /// it new events are counted in [`CollisionEvents::dropped`], not kept.
 pub const MAX_QUEUED_EVENTS: usize = 1_000_000;
 
-/// Collisions, for the effects with
-/// [`CollisionSettings::events`](super::CollisionSettings::events) on.
+/// Events of a step, kept for the game until it drains them.
 ///
-/// - [`events`](Self::events): the current step's, ordered by particle entity, then time (the
-///   same on any number of threads); what systems inside the step read.
+/// - [`events`](Self::events): the current step's, for systems inside the step.
 /// - [`drain`](Self::drain): every event of every step since the last drain, step by step:
 ///   what a game reads after [`Simulation::advance`](crate::Simulation::advance), however many
-///   steps the frame ran. Bounded by [`MAX_QUEUED_EVENTS`].
-#[derive(Resource, Clone, Debug, Default)]
-pub struct CollisionEvents {
-    /// The current step's collisions.
-    pub events: Vec<CollisionEvent>,
+///   steps the frame ran. Bounded by [`MAX_QUEUED_EVENTS`]; the rest is counted in
+///   [`dropped`](Self::dropped).
+#[derive(Resource, Clone, Debug)]
+pub struct StepEvents<T: Clone + Send + Sync + 'static> {
+    /// The current step's events.
+    pub events: Vec<T>,
     /// Events of earlier steps not drained yet.
-    queued: Vec<CollisionEvent>,
+    queued: Vec<T>,
     /// Whether the current step's events were drained already.
     current_drained: bool,
     /// Events not kept because the queue was full.
     dropped: u64,
 }
 
-impl CollisionEvents {
+impl<T: Clone + Send + Sync + 'static> Default for StepEvents<T> {
+    fn default() -> Self {
+        Self {
+            events: Vec::new(),
+            queued: Vec::new(),
+            current_drained: false,
+            dropped: 0,
+        }
+    }
+}
+
+impl<T: Clone + Send + Sync + 'static> StepEvents<T> {
     /// Every event since the last drain, oldest step first (within a step as
     /// [`events`](Self::events) orders them), each returned once.
-    pub fn drain(&mut self) -> Vec<CollisionEvent> {
+    pub fn drain(&mut self) -> Vec<T> {
         let mut out = std::mem::take(&mut self.queued);
         if !self.current_drained {
             let room = MAX_QUEUED_EVENTS.saturating_sub(out.len());
@@ -294,7 +304,7 @@ impl CollisionEvents {
 
     /// Start of a step: the last step's events join the queue (unless drained), and the
     /// current list empties.
-    fn begin_step(&mut self) {
+    pub(crate) fn begin_step(&mut self) {
         if !self.current_drained {
             let room = MAX_QUEUED_EVENTS.saturating_sub(self.queued.len());
             let kept = self.events.len().min(room);
@@ -307,6 +317,11 @@ impl CollisionEvents {
         self.current_drained = false;
     }
 }
+
+/// Collisions, for the effects with
+/// [`CollisionSettings::events`](super::CollisionSettings::events) on; the current step's
+/// ordered by particle entity, then time (the same on any number of threads).
+pub type CollisionEvents = StepEvents<CollisionEvent>;
 
 /// Emit stage: queues the last step's collision events for the game, and moves the colliders that have a velocity by
 /// `u dt`.
