@@ -49,7 +49,7 @@ impl PlaneSettings {
 
 impl PlaneSettings {
     /// The plane with its normal normalised (and the offset scaled with it, so it is the same
-    /// set of points): [`unit_plane`]. Settings are validated first ([`Self::validate`]
+    /// set of points): `unit_plane`. Settings are validated first ([`Self::validate`]
     /// rejects a zero normal); an unvalidated zero normal gives the ground.
     #[must_use]
     pub fn plane(&self) -> PlaneShape {

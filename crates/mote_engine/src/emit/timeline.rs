@@ -9,7 +9,7 @@
 //! - **Bursts**: `count` particles at local time `time + k interval` for `k = 0 .. repeat`
 //!   (`repeat: 0` repeats for ever). A burst at `t` fires in the step whose interval
 //!   `[a, b)` of local time holds it, both ends shifted down by
-//!   [`TIME_SLACK`](crate::clock::TIME_SLACK) (so a burst at 0.3 s fires in the fourth step of
+//!   [`TIME_SLACK`] (so a burst at 0.3 s fires in the fourth step of
 //!   0.1 s although `0.1 + 0.1 + 0.1 > 0.3`). Each `t_k` is computed as `time + k interval`,
 //!   not summed.
 //! - **Rate**: the particles asked for over the step are the integral of the rate over the

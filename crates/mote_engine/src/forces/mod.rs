@@ -129,7 +129,7 @@ impl ForceSettings {
 
 /// An effect's per-particle forces (gravity, drag, springs to fixed points) summed into one
 /// form, linear in `x` and `v`, for a particle of mass `m` and drag factor `s`
-/// ([`CrossSection`](crate::CrossSection)):
+/// ([`CrossSection`]):
 ///
 /// `F(x, v, m, s) = m g + s (D_w - D v) - C v + K_p - K x`, with `g = sum g_i`,
 /// `D = sum D_i`, `D_w = sum D_i w_i` (air drag), `C = sum C_j` (the springs' damping),
