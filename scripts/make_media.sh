@@ -22,6 +22,7 @@ seconds() {
         cloth) echo 3 ;;
         rope) echo 4 ;;
         orbit) echo 8 ;;
+        impact) echo 4 ;;
         *) echo 4 ;;
     esac
 }
