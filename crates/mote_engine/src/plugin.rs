@@ -1,6 +1,6 @@
 //! [`MotePlugin`]: Mote in a Bevy app (feature `bevy_app`).
 
-use bevy_app::{App, FixedUpdate, Plugin};
+use bevy_app::{App, FixedUpdate, Plugin, PreUpdate};
 use bevy_ecs::intern::Interned;
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
@@ -14,6 +14,9 @@ use crate::step::run_step;
 /// systems, and one system in the app's fixed schedule (default `FixedUpdate`) that runs a
 /// whole Mote step per run, with the force passes and substeps the integrators need
 /// ([`crate::step`]). Set `dt` to the app's fixed time step (`Time<Fixed>` in bevy_time).
+///
+/// Gameplay spawning: write [`EmitMessage`](crate::emit::EmitMessage)s with a
+/// `MessageWriter`; they are applied at the next Mote step, in order.
 ///
 /// Add your own systems to a stage with
 /// `app.add_systems(MoteSchedule, my_force.in_set(MoteSystems::AccumulateForces))`. Effects
@@ -73,6 +76,9 @@ impl Plugin for MotePlugin {
         add_mote_systems(&mut schedule);
         app.add_schedule(schedule);
         app.add_systems(self.schedule, mote_step);
+        // Gameplay requests as messages, moved into the queue every frame.
+        app.add_message::<crate::emit::EmitMessage>();
+        app.add_systems(PreUpdate, crate::emit::take_emit_messages);
     }
 }
 

@@ -21,7 +21,7 @@ mod request;
 mod shape;
 pub mod timeline;
 
-pub use request::{EmitRequest, EmitRequests, MAX_REQUEST_COUNT};
+pub use request::{EmitMessage, EmitRequest, EmitRequests, MAX_REQUEST_COUNT, take_emit_messages};
 pub use shape::{Shape, ShapeSample, VelocityMode, cone_direction, unit_sphere};
 
 use bevy_ecs::prelude::*;

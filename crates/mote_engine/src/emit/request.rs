@@ -98,6 +98,32 @@ impl EmitRequest {
     }
 }
 
+/// A request as a Bevy message, for `MotePlugin` apps: write it with a
+/// `MessageWriter<EmitMessage>` from any system; the plugin moves each into [`EmitRequests`]
+/// every frame ([`take_emit_messages`], in `PreUpdate`), so none is lost however rarely the
+/// fixed step runs. A request that fails its check is counted in
+/// [`EmitRequests::rejected`].
+#[derive(Message, Clone, Debug, PartialEq)]
+pub struct EmitMessage {
+    /// The effect.
+    pub effect: EffectId,
+    /// The request.
+    pub request: EmitRequest,
+}
+
+/// Moves the frame's [`EmitMessage`]s into [`EmitRequests`], in the order they were written
+/// (`MotePlugin` runs it in `PreUpdate`).
+pub fn take_emit_messages(
+    mut messages: MessageReader<EmitMessage>,
+    mut requests: ResMut<EmitRequests>,
+) {
+    for m in messages.read() {
+        if requests.push(m.effect, m.request.clone()).is_err() {
+            requests.rejected = requests.rejected.saturating_add(1);
+        }
+    }
+}
+
 /// The queue of requests, applied and emptied by the next emit stage. Push from Rust with
 /// [`Simulation::emit`](crate::Simulation::emit), or from a Bevy system through
 /// `ResMut<EmitRequests>` and [`EmitRequests::push`].
@@ -106,6 +132,7 @@ pub struct EmitRequests {
     queue: Vec<(EffectId, EmitRequest)>,
     rngs: PerEffect<Pcg32>,
     dropped: u64,
+    rejected: u64,
 }
 
 impl EmitRequests {
@@ -128,6 +155,12 @@ impl EmitRequests {
     #[must_use]
     pub fn is_empty(&self) -> bool {
         self.queue.is_empty()
+    }
+
+    /// [`EmitMessage`]s refused by their check (a bad value: see [`EmitRequest::validate`]).
+    #[must_use]
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// Particles of requests not emitted because their effect (or its template emitter) was
