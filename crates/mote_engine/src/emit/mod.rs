@@ -521,17 +521,26 @@ pub(crate) fn spawn_emitters(world: &mut World, id: EffectId) {
         return;
     };
     for (index, settings) in params.emitters.iter().enumerate() {
-        let index = index as u32;
-        world.spawn((
-            Emitter {
-                effect: id,
-                index,
-                settings: settings.clone(),
-                follow: None,
-            },
-            EmitterState::new(params.seed, index),
-        ));
+        world.spawn(emitter_entity(id, index as u32, settings, params.seed));
     }
+}
+
+/// The components of emitter `index` of effect `id`, fresh.
+fn emitter_entity(
+    id: EffectId,
+    index: u32,
+    settings: &EmitterSettings,
+    seed: u64,
+) -> (Emitter, EmitterState) {
+    (
+        Emitter {
+            effect: id,
+            index,
+            settings: settings.clone(),
+            follow: None,
+        },
+        EmitterState::new(seed, index),
+    )
 }
 
 /// Emit stage, before emission: each emitter that follows an entity
@@ -602,16 +611,7 @@ pub fn sync_emitters(
         }
         for (index, settings) in wanted.iter().enumerate() {
             if !present[index] {
-                let index = index as u32;
-                commands.spawn((
-                    Emitter {
-                        effect: id,
-                        index,
-                        settings: settings.clone(),
-                        follow: None,
-                    },
-                    EmitterState::new(params.seed, index),
-                ));
+                commands.spawn(emitter_entity(id, index as u32, settings, params.seed));
             }
         }
     }
