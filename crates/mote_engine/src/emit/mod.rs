@@ -617,6 +617,29 @@ pub fn sync_emitters(
     }
 }
 
+/// How many of `due` particles an effect takes now: what its capacity leaves (after the
+/// `pending` ones emitted earlier in the stage), then what the budget leaves (`room`: alive in
+/// all effects, spawns in this step, both lowered by the result). The rest is counted in the
+/// effect's `refused` (capacity) and `refused_budget`.
+fn admit(
+    population: &mut crate::components::Population,
+    pending: u64,
+    due: u64,
+    (room_alive, room_step): (&mut u64, &mut u64),
+) -> u64 {
+    let room = u64::from(population.capacity)
+        .saturating_sub(u64::from(population.counts.alive))
+        .saturating_sub(pending);
+    let fits = due.min(room);
+    let n = fits.min(*room_alive).min(*room_step);
+    *room_alive -= n;
+    *room_step -= n;
+    let counts = &mut population.counts;
+    counts.refused = counts.refused.saturating_add(due - fits);
+    counts.refused_budget = counts.refused_budget.saturating_add(fits - n);
+    n
+}
+
 /// The spawn batches of one emit stage: particles without and with the integrate stage's
 /// solve state (spawned with it, so that no archetype move follows at admission).
 type SolvingBundle = (
@@ -691,18 +714,13 @@ pub fn emit_particles(
         if pending.len() <= emitter.effect.index() {
             pending.resize(emitter.effect.index() + 1, 0);
         }
-        let capacity = u64::from(population.capacity);
-        let room = capacity
-            .saturating_sub(u64::from(population.counts.alive))
-            .saturating_sub(pending[emitter.effect.index()]);
-        let fits = due.min(room);
-        let n = fits.min(room_alive).min(room_step);
-        room_alive -= n;
-        room_step -= n;
+        let n = admit(
+            population,
+            pending[emitter.effect.index()],
+            due,
+            (&mut room_alive, &mut room_step),
+        );
         state.refused = state.refused.saturating_add(due - n);
-        let counts = &mut population.counts;
-        counts.refused = counts.refused.saturating_add(due - fits);
-        counts.refused_budget = counts.refused_budget.saturating_add(fits - n);
         let solve_state = population.solve_state;
         // The emitter's path over the step that ended now, from where it last emitted.
         let p1 = emitter.settings.position;
@@ -754,16 +772,12 @@ pub fn emit_particles(
                 pending.resize(effect.index() + 1, 0);
             }
             let due = u64::from(request.count);
-            let room = u64::from(population.capacity)
-                .saturating_sub(u64::from(population.counts.alive))
-                .saturating_sub(pending[effect.index()]);
-            let fits = due.min(room);
-            let n = fits.min(room_alive).min(room_step);
-            room_alive -= n;
-            room_step -= n;
-            let counts = &mut population.counts;
-            counts.refused = counts.refused.saturating_add(due - fits);
-            counts.refused_budget = counts.refused_budget.saturating_add(fits - n);
+            let n = admit(
+                population,
+                pending[effect.index()],
+                due,
+                (&mut room_alive, &mut room_step),
+            );
             let solve_state = population.solve_state;
             let placed = EmitterSettings {
                 position: request.position,
