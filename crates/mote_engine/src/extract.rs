@@ -91,10 +91,6 @@ impl Extraction {
         self.instances.clear();
         self.batches.clear();
         self.rows.clear();
-        let Some(looks) = world.get_resource::<PerEffect<RenderSettings>>() else {
-            return;
-        };
-        let looks = looks.clone();
         let mut q = world.query::<(
             &ParticleId,
             &EffectId,
@@ -104,6 +100,11 @@ impl Extraction {
             &Age,
             &Lifetime,
         )>();
+        // The query state is built; the table and the particles are read side by side.
+        let world = &*world;
+        let Some(looks) = world.get_resource::<PerEffect<RenderSettings>>() else {
+            return;
+        };
         for (id, e, x, x0, v, age, life) in q.iter(world) {
             let Some(look) = looks.get(*e) else {
                 continue;

@@ -800,10 +800,14 @@ pub struct EffectParams {
 }
 
 impl EffectParams {
-    /// Compiles validated settings; `previous`: the integrate stage's entry of the same
-    /// effect before a hot reload.
+    /// Compiles validated settings; `previous_integrate`, `previous_emit`: those stages'
+    /// entries of the same effect before a hot reload.
     #[must_use]
-    pub fn compile_after(settings: &EffectSettings, previous: Option<&IntegrateParams>) -> Self {
+    pub fn compile_after(
+        settings: &EffectSettings,
+        previous_integrate: Option<&IntegrateParams>,
+        previous_emit: Option<&EmitParams>,
+    ) -> Self {
         let fields = CompiledFields::compile_with_colliders(&settings.fields, &settings.colliders);
         let collide = CollideParams::compile(
             &settings.colliders,
@@ -822,7 +826,7 @@ impl EffectParams {
             },
             settings.stiffness_rates(),
             forces.linear.declared(fields.wind_drag()),
-            previous,
+            previous_integrate,
         );
         Self {
             population: Population {
@@ -830,7 +834,7 @@ impl EffectParams {
                 solve_state: integrate.solve_state,
                 counts: PopulationCounts::default(),
             },
-            emit: EmitParams::compile(&settings.emitters, settings.seed, None),
+            emit: EmitParams::compile(&settings.emitters, settings.seed, previous_emit),
             forces,
             fields,
             integrate,
@@ -843,7 +847,7 @@ impl EffectParams {
     /// Compiles validated settings.
     #[must_use]
     pub fn compile(settings: &EffectSettings) -> Self {
-        Self::compile_after(settings, None)
+        Self::compile_after(settings, None, None)
     }
 }
 
@@ -1018,19 +1022,15 @@ fn install(
 ) {
     init_tables(world);
     let fresh = world.resource::<EffectRegistry>().entity(id) != Some(entity);
-    let previous = if fresh {
-        None
+    let mut params = if fresh {
+        EffectParams::compile(settings)
     } else {
-        world
-            .resource::<PerEffect<IntegrateParams>>()
-            .get(id)
-            .cloned()
+        EffectParams::compile_after(
+            settings,
+            world.resource::<PerEffect<IntegrateParams>>().get(id),
+            world.resource::<PerEffect<EmitParams>>().get(id),
+        )
     };
-    let mut params = EffectParams::compile_after(settings, previous.as_ref());
-    if !fresh {
-        let old = world.resource::<PerEffect<EmitParams>>().get(id);
-        params.emit = EmitParams::compile(&settings.emitters, settings.seed, old);
-    }
     if fresh {
         world
             .resource_mut::<PerEffect<PendingStructures>>()
