@@ -90,7 +90,7 @@ fn a_looping_emitter_set_unchecked_to_a_tiny_cycle_does_not_hang_the_step() {
             }
             // 10 particles/s over 10 steps of 1/60 s, all cycles counted: floor(10/6) = 1.
             let n = sim.effect_stats(id).unwrap().spawned;
-            assert!(n <= 2, "{n} spawned");
+            assert_eq!(n, 1, "{n} spawned");
         },
     );
 }
